@@ -1,0 +1,144 @@
+"""MuJoCo simulation of the robot behind a small interface: ``reset``, ``state``, ``apply``, ``step``.
+
+The controller only sees Pinocchio-convention states (``SimState``) and hands back joint torques, so the
+same loop can later drive a real robot. Measured contact wrenches are aggregated per contact site from
+MuJoCo's contacts, as the wrench the robot applies *on the environment* (the paper's F_c convention: a
+pressing sole has f_z < 0 in its frame, whose z points into the foot).
+
+Timing convention (MuJoCo's): after ``step()`` the state is the integrated one, while contacts and their
+forces are those computed during that step, i.e. at the state the controller saw before it.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from controller.errors import ModelError
+from controller.model import RobotModel, q_pin_from_mj, qpos_from_pin, v_pin_from_mj
+
+_LEVI_CIVITA = np.zeros((3, 3, 3))  # ε_ijk: (a × b)_i = ε_ijk a_j b_k
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class SimState:
+    """One simulator sample in Pinocchio conventions.
+
+    Attributes:
+        t: Simulation time [s].
+        q: Configuration (nq,): base position [m], base quaternion xyzw, joint angles [rad].
+        v: Velocity (nv,): base linear [m/s] and angular [rad/s] velocity in the base frame, joint rates.
+    """
+
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+
+
+class Sim:
+    """MuJoCo stepping of one ``RobotModel`` scene.
+
+    Args:
+        robot: The robot and scene to simulate (its ``mj_model`` is copied, never modified).
+        joint_damping: Viscous damping on every actuated joint [N·m·s/rad]; a modelling error the
+            controller does not know about (the description lists 0.03–3.0; the default is 0).
+    """
+
+    def __init__(self, robot: RobotModel, joint_damping: float = 0.0) -> None:
+        if joint_damping < 0.0:
+            raise ModelError(f"joint_damping must be >= 0 N·m·s/rad, got {joint_damping}")
+        self.robot = robot
+        self._model: mujoco.MjModel = copy.copy(robot.mj_model)
+        self._model.dof_damping[6:] = joint_damping
+        self._data = mujoco.MjData(self._model)
+        self._com_data = mujoco.MjData(self._model)  # scratch data for com(): keeps _data untouched
+        self._ctrl_low = self._model.actuator_ctrlrange[:, 0].copy()  # [N·m] (k,)
+        self._ctrl_high = self._model.actuator_ctrlrange[:, 1].copy()  # [N·m] (k,)
+        self._root_body = int(self._model.jnt_bodyid[0])
+        self._site_ids = {
+            name: mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_SITE, name) for name in robot.frame_ids
+        }
+        self.reset()
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The simulated MuJoCo model (a copy of ``robot.mj_model`` with the chosen damping)."""
+        return self._model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The MuJoCo data, e.g. for rendering (read it; change the state only through this class)."""
+        return self._data
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return float(self._data.time)
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Reset to the standing posture (or ``q``, Pinocchio convention) at rest, zero torque, t = 0."""
+        mujoco.mj_resetData(self._model, self._data)
+        self._data.qpos[:] = self.robot.standing_qpos if q is None else qpos_from_pin(np.asarray(q))
+        mujoco.mj_forward(self._model, self._data)
+
+    def state(self) -> SimState:
+        """The current state in Pinocchio conventions (fresh arrays)."""
+        qpos = self._data.qpos
+        return SimState(
+            t=float(self._data.time), q=q_pin_from_mj(qpos), v=v_pin_from_mj(qpos, self._data.qvel)
+        )
+
+    def apply(self, tau: np.ndarray) -> None:
+        """Set the joint torques (k,) [N·m] for the next steps, clipped to the actuator ranges."""
+        np.clip(tau, self._ctrl_low, self._ctrl_high, out=self._data.ctrl)
+
+    def step(self) -> None:
+        """Advance one timestep (``model.opt.timestep`` [s])."""
+        mujoco.mj_step(self._model, self._data)
+
+    def com(self) -> np.ndarray:
+        """World position of the robot's centre of mass at the current state [m] (3,)."""
+        self._com_data.qpos[:] = self._data.qpos
+        mujoco.mj_kinematics(self._model, self._com_data)
+        mujoco.mj_comPos(self._model, self._com_data)
+        return self._com_data.subtree_com[self._root_body].copy()
+
+    def contact_wrenches(self, frames: Sequence[str]) -> dict[str, np.ndarray]:
+        """Measured wrench (6,) = (f [N], m [N·m]) the robot applies on the environment at each contact site.
+
+        Sums every MuJoCo contact whose robot geom belongs to the site's body; expressed in the site's
+        frame, moments about the site's origin.
+
+        Raises:
+            ModelError: For a frame that is not a site of the model; the message lists the sites.
+        """
+        unknown = [name for name in frames if name not in self._site_ids]
+        if unknown:
+            raise ModelError(
+                f"unknown contact frame '{unknown[0]}'; frames are: {', '.join(sorted(self._site_ids))}"
+            )
+        model, data = self._model, self._data
+        sites = np.array([self._site_ids[name] for name in frames], dtype=int)
+        count = data.ncon
+        forces = np.empty((count, 2, 3))  # (force, torque) of geom1 on geom2 in each contact frame
+        for i in range(count):
+            mujoco.mj_contactForce(model, data, i, forces[i].reshape(6))
+        axes = data.contact.frame[:count].reshape(count, 3, 3)  # rows: normal, tangent 1, tangent 2 (world)
+        on_geom2 = forces @ axes  # (ncon, 2, 3) force [N] and torque [N·m] in world axes
+        # wrench of each contact about the world origin (ncon, 6)
+        moment = np.einsum("ijk,nj,nk->ni", _LEVI_CIVITA, data.contact.pos[:count], on_geom2[:, 0])
+        at_origin = np.concatenate([on_geom2[:, 0], moment + on_geom2[:, 1]], axis=1)
+        # the robot pushes the environment with +wrench when it is geom1, with −wrench when it is geom2
+        bodies = model.site_bodyid[sites][:, None]  # (s, 1)
+        sign = (model.geom_bodyid[data.contact.geom1[:count]] == bodies).astype(float)
+        sign -= model.geom_bodyid[data.contact.geom2[:count]] == bodies  # (s, ncon)
+        total = (sign @ at_origin).reshape(-1, 2, 3)  # (s, 2, 3) world axes, about the origin
+        total[:, 1] -= np.einsum("ijk,sj,sk->si", _LEVI_CIVITA, data.site_xpos[sites], total[:, 0])
+        in_site = total @ data.site_xmat[sites].reshape(-1, 3, 3)  # (s, 2, 3): Rᵀ f, Rᵀ m
+        return {name: in_site[i].reshape(6) for i, name in enumerate(frames)}

@@ -1,0 +1,130 @@
+"""The standing postures and the simulator: contact geometry at rest and measured contact wrenches."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from controller.errors import ModelError
+from controller.model import RobotModel, load_robot
+from controller.sim import Sim
+from controller.standing import StandingSpec, hip_width
+
+GRAVITY = 9.81  # [m/s²]
+ARM_JOINTS = ("Sh", "El", "Fo", "Wr")
+
+
+@pytest.fixture(scope="module", params=["floor", "wall"])
+def robot(request: pytest.FixtureRequest) -> RobotModel:
+    return load_robot(request.param)
+
+
+@pytest.fixture(scope="module")
+def floor_robot() -> RobotModel:
+    return load_robot("floor")
+
+
+def _geom_distance(model: mujoco.MjModel, data: mujoco.MjData, geom1: str, geom2: str) -> float:
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in (geom1, geom2)]
+    return float(mujoco.mj_geomDistance(model, data, ids[0], ids[1], 0.1, None))
+
+
+def _pd_hold(sim: Sim, steps: int) -> None:
+    """Joint PD around the standing posture: stiff legs and waist, softer arms (light wrists, 1 ms steps)."""
+    q0 = sim.robot.standing_q[7:]
+    kp = np.where([n[1:3] in ARM_JOINTS for n in sim.robot.joint_names], 200.0, 2000.0)  # [N·m/rad]
+    kd = kp / 40.0  # [N·m·s/rad]
+    for _ in range(steps):
+        state = sim.state()
+        sim.apply(kp * (q0 - state.q[7:]) - kd * state.v[6:])
+        sim.step()
+
+
+def test_standing_soles_flat_parallel_and_com_over_support(robot: RobotModel) -> None:
+    model = robot.pin_model
+    data = model.createData()
+    q = robot.standing_q
+    width = hip_width(model, model.createData(), robot.frame_ids)
+    pin.framesForwardKinematics(model, data, q)
+    soles = [data.oMf[robot.frame_id(name)] for name in ("lsole", "rsole")]
+    for sole, y in zip(soles, (width, -width), strict=True):
+        np.testing.assert_allclose(sole.translation, [0.0, y, 0.0], atol=1e-9)
+        np.testing.assert_allclose(sole.rotation, np.eye(3), atol=1e-9)  # level and parallel
+    com = pin.centerOfMass(model, data, q)
+    np.testing.assert_allclose(com[:2], 0.5 * (soles[0].translation + soles[1].translation)[:2], atol=1e-9)
+    assert 0.85 < com[2] < 0.95
+    margin = np.minimum(q[7:] - robot.joint_lower, robot.joint_upper - q[7:])
+    assert margin.min() >= StandingSpec().joint_margin - 1e-12
+    knees = [q[7 + robot.joint_names.index(n)] for n in ("LKneePitch", "RKneePitch")]
+    assert min(knees) > 0.5  # bent knees
+
+
+def test_standing_contacts_in_mujoco(robot: RobotModel) -> None:
+    sim = Sim(robot)
+    for sole in ("lsole_box", "rsole_box"):
+        assert abs(_geom_distance(sim.model, sim.data, sole, "floor")) <= 5e-4
+    data = robot.pin_model.createData()
+    np.testing.assert_allclose(
+        sim.com(), pin.centerOfMass(robot.pin_model, data, robot.standing_q), atol=1e-12
+    )
+    if robot.scene != "wall":
+        return
+    assert abs(_geom_distance(sim.model, sim.data, "lpalm_plate", "wall")) <= 5e-4
+    palm = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_SITE, "lpalm")
+    np.testing.assert_allclose(sim.data.site_xmat[palm].reshape(3, 3)[:, 2], [0.0, -1.0, 0.0], atol=1e-9)
+    assert 0.9 <= sim.data.site_xpos[palm][2] <= 1.1
+    elbow = robot.standing_q[7 + robot.joint_names.index("LElbj")]
+    assert -2.2 < elbow < -0.5  # bent, away from its limits
+
+
+def test_reset_state_and_apply_clip(floor_robot: RobotModel) -> None:
+    sim = Sim(floor_robot, joint_damping=3.0)
+    assert floor_robot.mj_model.dof_damping.max() == 0.0  # the robot's model is never modified
+    np.testing.assert_array_equal(sim.model.dof_damping[6:], 3.0)
+    state = sim.state()
+    np.testing.assert_allclose(state.q, floor_robot.standing_q, atol=1e-15)
+    np.testing.assert_array_equal(state.v, 0.0)
+    assert state.t == 0.0
+    sim.apply(np.full(floor_robot.k, 1e4))
+    np.testing.assert_array_equal(sim.data.ctrl, floor_robot.torque_limits)
+    sim.step()
+    assert sim.time == pytest.approx(sim.model.opt.timestep)
+    sim.reset()
+    assert sim.time == 0.0
+    with pytest.raises(ModelError, match="frames are:"):
+        sim.contact_wrenches(["lfoot"])
+
+
+def test_measured_wrenches_carry_the_weight(floor_robot: RobotModel) -> None:
+    sim = Sim(floor_robot)
+    _pd_hold(sim, 400)
+    wrenches = sim.contact_wrenches(["lsole", "rsole", "lpalm"])
+    total_fz = wrenches["lsole"][2] + wrenches["rsole"][2]
+    assert total_fz == pytest.approx(-floor_robot.mass * GRAVITY, rel=0.03)
+    np.testing.assert_array_equal(wrenches["lpalm"], 0.0)
+    for name in ("lsole", "rsole"):
+        force, moment = wrenches[name][:3], wrenches[name][3:]
+        assert force[2] < 0.0  # the sole pushes down on the floor
+        cop = np.array([-moment[1], moment[0]]) / force[2]  # in the sole frame [m]
+        assert -0.1035 < cop[0] < 0.107
+        assert abs(cop[1]) < 0.055
+
+
+def test_measured_wrenches_equal_mujoco_external_forces(floor_robot: RobotModel) -> None:
+    """Independent reference: MuJoCo's cfrc_ext (force on the body, about the root's subtree CoM)."""
+    sim = Sim(floor_robot)
+    _pd_hold(sim, 50)
+    wrenches = sim.contact_wrenches(["lsole", "rsole"])
+    model, data = sim.model, sim.data
+    mujoco.mj_rnePostConstraint(model, data)
+    for name, wrench in wrenches.items():
+        site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+        body = model.site_bodyid[site]
+        torque, force = data.cfrc_ext[body][:3], data.cfrc_ext[body][3:]
+        point = data.subtree_com[model.body_rootid[body]]
+        moment_at_site = torque + np.cross(point - data.site_xpos[site], force)
+        rot = data.site_xmat[site].reshape(3, 3)
+        expected = -np.concatenate([rot.T @ force, rot.T @ moment_at_site])  # on the environment
+        np.testing.assert_allclose(wrench, expected, atol=1e-9 * np.abs(expected).max())

@@ -1,0 +1,128 @@
+"""Plane contacts: the grasp map G (eq. 14) and the inequality rows of eq. 15.
+
+Conventions (design.md §3): F_c is the wrench the robot applies on the environment (eq. 1 carries
++J_cᵀ F_c), expressed in the contact frame whose z axis points from the surface into the robot, with
+moments about the frame origin. A pressing contact therefore has f_z < 0, hence "f_z < ε" with ε < 0.
+
+Rows of eq. 15 for one contact, written as C F ≤ d on F = [f_x f_y f_z m_x m_y m_z]:
+
+    f_z ≤ ε                                            normal force (unilateral, with margin ε)
+    ±f_x + (μ/√2) f_z ≤ 0,  ±f_y + (μ/√2) f_z ≤ 0      friction pyramid inscribed in the cone
+    ±m_z + μ f_z ≤ 0                                   yaw friction |m_z| ≤ μ |f_z|
+    −m_y − x_min f_z ≤ 0,  m_y + x_max f_z ≤ 0         CoP x = −m_y / f_z ∈ [x_min, x_max]
+    m_x − y_min f_z ≤ 0,  −m_x + y_max f_z ≤ 0         CoP y =  m_x / f_z ∈ [y_min, y_max]
+
+(the CoP rows are multiplied through by f_z < 0, which flips the inequalities).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+#: Names of the 11 rows of :meth:`PlaneContact.rows`, in order.
+ROW_NAMES: tuple[str, ...] = (
+    "fz",
+    "fx+",
+    "fx-",
+    "fy+",
+    "fy-",
+    "mz+",
+    "mz-",
+    "cop_x_min",
+    "cop_x_max",
+    "cop_y_min",
+    "cop_y_max",
+)
+ROWS_PER_CONTACT = len(ROW_NAMES)
+
+
+@dataclass(frozen=True)
+class PlaneContact:
+    """A rigid plane contact at a frame of the robot.
+
+    Attributes:
+        name: e.g. ``"lfoot"``.
+        frame: the robot frame (site) name, e.g. ``"lsole"``.
+        frame_id: its Pinocchio frame id.
+        mu: static friction coefficient μ_s [-].
+        fz_max: ε [N] (< 0): the contact must press with at least |ε|.
+        cop_x, cop_y: CoP bounds in the contact frame [m].
+    """
+
+    name: str
+    frame: str
+    frame_id: int
+    mu: float
+    fz_max: float
+    cop_x: tuple[float, float]
+    cop_y: tuple[float, float]
+
+    def rows(self) -> tuple[Array, Array]:
+        """(C (11 × 6), d (11,)) with C F ≤ d ⇔ eq. 15 for this contact."""
+        mu, m2 = self.mu, self.mu / np.sqrt(2.0)
+        (xmin, xmax), (ymin, ymax) = self.cop_x, self.cop_y
+        c = np.array(
+            [
+                [0, 0, 1, 0, 0, 0],
+                [1, 0, m2, 0, 0, 0],
+                [-1, 0, m2, 0, 0, 0],
+                [0, 1, m2, 0, 0, 0],
+                [0, -1, m2, 0, 0, 0],
+                [0, 0, mu, 0, 0, 1],
+                [0, 0, mu, 0, 0, -1],
+                [0, 0, -xmin, 0, -1, 0],
+                [0, 0, xmax, 0, 1, 0],
+                [0, 0, -ymin, 1, 0, 0],
+                [0, 0, ymax, -1, 0, 0],
+            ],
+            dtype=float,
+        )
+        d = np.zeros(ROWS_PER_CONTACT)
+        d[0] = self.fz_max
+        return c, d
+
+
+def cop(wrench: Array) -> tuple[float, float]:
+    """Centre of pressure (x, y) [m] of a contact wrench in its frame: (−m_y / f_z, m_x / f_z)."""
+    fz = wrench[2]
+    if abs(fz) < 1e-9:
+        return float("nan"), float("nan")
+    return float(-wrench[4] / fz), float(wrench[3] / fz)
+
+
+def grasp_map(placements: list[pin.SE3]) -> Array:
+    """G (6 × 6N) of eq. 14: maps contact-frame wrenches to the net wrench at the world origin.
+
+    Block j is [[R_j, 0], [p̂_j R_j, R_j]] for the contact frame's rotation R_j and position p_j.
+    """
+    g = np.zeros((6, 6 * len(placements)))
+    for j, m in enumerate(placements):
+        r = m.rotation
+        g[:3, 6 * j : 6 * j + 3] = r
+        g[3:, 6 * j : 6 * j + 3] = pin.skew(m.translation) @ r
+        g[3:, 6 * j + 3 : 6 * j + 6] = r
+    return g
+
+
+def stacked_rows(contacts: tuple[PlaneContact, ...]) -> tuple[Array, Array]:
+    """Block-diagonal C (11N × 6N) and d (11N,) for all contacts."""
+    n = len(contacts)
+    c = np.zeros((ROWS_PER_CONTACT * n, 6 * n))
+    d = np.zeros(ROWS_PER_CONTACT * n)
+    for j, contact in enumerate(contacts):
+        cj, dj = contact.rows()
+        c[ROWS_PER_CONTACT * j : ROWS_PER_CONTACT * (j + 1), 6 * j : 6 * j + 6] = cj
+        d[ROWS_PER_CONTACT * j : ROWS_PER_CONTACT * (j + 1)] = dj
+    return c, d
+
+
+def tangential_selection(n_contacts: int) -> Array:
+    """S_f of eq. 10: drops the normal-force row f_z of each contact ((5N) × (6N))."""
+    keep = [6 * j + i for j in range(n_contacts) for i in (0, 1, 3, 4, 5)]
+    return np.eye(6 * n_contacts)[keep]

@@ -1,0 +1,98 @@
+"""Per-thread kinematic state: one Pinocchio ``Data`` per thread, computed once per tick (style habit 2).
+
+Two levels are computed on demand:
+
+* :meth:`Kinematics.update_motion` (RT thread, every tick): frame placements, velocities and the drift
+  accelerations at q̈ = 0 (J̇ q̇), the CoM with its velocity and drift, and h = b + g (eq. 1).
+* :meth:`Kinematics.update_dynamics` (non-RT thread): the joint-space inertia A, all joint Jacobians and the
+  CoM Jacobian, from which task and contact Jacobians are read.
+
+Frames: task Jacobians are LOCAL_WORLD_ALIGNED (linear rows = world velocity of the frame origin, angular
+rows = world angular velocity), so their drift is the *classical* acceleration (design.md §3). Contact
+Jacobians are LOCAL (the wrench is then expressed in the contact frame, where the rows of eq. 15 live),
+and their drift is the spatial acceleration in the contact frame, the derivative of the body twist.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+LOCAL = pin.ReferenceFrame.LOCAL
+
+
+class Kinematics:
+    """Kinematic and dynamic quantities of one robot state, on a ``pin.Data`` owned by one thread."""
+
+    def __init__(self, model: pin.Model) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.q: Array = pin.neutral(model)
+        self.v: Array = np.zeros(model.nv)
+        self.h: Array = np.zeros(model.nv)  # b + g [N, N·m] (n,)
+        self._a0 = np.zeros(model.nv)
+
+    # ---- RT level -------------------------------------------------------------------------------
+    def update_motion(self, q: Array, v: Array) -> None:
+        """Compute h = b + g, placements, velocities and drift accelerations (q̈ = 0) at (q, v)."""
+        self.q, self.v = q, v
+        model, data = self.model, self.data
+        self.h = pin.nonLinearEffects(model, data, q, v).copy()
+        # RNEA leaves data.a biased by gravity: recompute the kinematics with q̈ = 0 afterwards.
+        pin.centerOfMass(model, data, q, v, self._a0, False)
+        pin.updateFramePlacements(model, data)
+
+    def com(self) -> Array:
+        """CoM position in world [m] (3,)."""
+        return self.data.com[0]
+
+    def com_velocity(self) -> Array:
+        """CoM velocity in world [m/s] (3,)."""
+        return self.data.vcom[0]
+
+    def com_drift(self) -> Array:
+        """J̇_com q̇: CoM acceleration at q̈ = 0 [m/s²] (3,)."""
+        return self.data.acom[0]
+
+    def placement(self, frame_id: int) -> pin.SE3:
+        """World placement of a frame."""
+        return self.data.oMf[frame_id]
+
+    def frame_velocity(self, frame_id: int) -> Array:
+        """[linear; angular] velocity of the frame origin in world-aligned axes [m/s, rad/s] (6,)."""
+        return pin.getFrameVelocity(self.model, self.data, frame_id, LWA).vector
+
+    def frame_drift(self, frame_id: int) -> Array:
+        """Classical acceleration at q̈ = 0 in world-aligned axes: J̇ q̇ of the LWA Jacobian (6,)."""
+        return pin.getFrameClassicalAcceleration(self.model, self.data, frame_id, LWA).vector
+
+    def contact_drift(self, frame_id: int) -> Array:
+        """Spatial acceleration at q̈ = 0 in the contact frame: J̇_c q̇ of the LOCAL Jacobian (6,)."""
+        return pin.getFrameAcceleration(self.model, self.data, frame_id, LOCAL).vector
+
+    # ---- non-RT level ---------------------------------------------------------------------------
+    def update_dynamics(self, q: Array) -> Array:
+        """Compute the joint Jacobians, CoM Jacobian and the inertia A (n × n, returned) at q."""
+        model, data = self.model, self.data
+        a = pin.crba(model, data, q)
+        a = np.triu(a) + np.triu(a, 1).T
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pin.jacobianCenterOfMass(model, data, False)
+        return a
+
+    def com_jacobian(self) -> Array:
+        """CoM Jacobian (3 × n) after :meth:`update_dynamics`."""
+        return self.data.Jcom
+
+    def frame_jacobian(self, frame_id: int) -> Array:
+        """LOCAL_WORLD_ALIGNED frame Jacobian (6 × n) after :meth:`update_dynamics`."""
+        return pin.getFrameJacobian(self.model, self.data, frame_id, LWA)
+
+    def contact_jacobian(self, frame_id: int) -> Array:
+        """LOCAL contact Jacobian (6 × n) after :meth:`update_dynamics`."""
+        return pin.getFrameJacobian(self.model, self.data, frame_id, LOCAL)

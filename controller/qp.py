@@ -1,0 +1,295 @@
+"""The task-oriented QP (eq. 9–15) on proxsuite's dense solver: built once, updated, warm-started.
+
+Decision variables ρ = [ẍ_1^opt … ẍ_m^opt (amendable tasks), F_c^opt (c)]. Γ and F_c are substituted
+(design.md §3), both affine in ρ through the snapshot:
+
+    Γ(ρ)   = T ρ + γ₀                         (eq. 12; γ₀ = Γ_gc plus the fixed, non-amendable tasks)
+    F_c(ρ) = J̄_cᵀ Sᵀ Γ(ρ) − μ_c − p_c = E ρ + f₀                       (eq. 13, via J̄_cᵀ Sᵀ T_w)
+
+    minimise   ½ Σ_i (ρ_i − ẍ_i*)ᵀ H_i (ρ_i − ẍ_i*) + ½ h_{m+1} ‖S_f F_c(ρ)‖²            (eq. 9, 10)
+    subject to G F_c^opt = 0                                                             (eq. 14)
+               C_c F_c(ρ) ≤ d_c                 (contact rows, eq. 15)
+               Γ_min ≤ Γ(ρ) ≤ Γ_max,  |ẍ_i^opt| ≤ ẍ_i^max   (torque and task-acceleration limits)
+
+``wrench_cost="resulting"`` puts χ_{m+1} on the resulting wrench S_f F_c(ρ) (the stated intent: most
+stable CoP, least slipping); ``"literal"`` puts it on S_f F_c^opt as eq. 10 is printed. A force task
+(Remark 1) is weighted Λ_{i|p}⁻ᵀ H_i Λ_{i|p}⁻¹ so force and acceleration tasks share one cost.
+The cost is not normalised by the largest weight: proxsuite's absolute tolerance would then leave
+F_c newtons away from its optimum (design.md §3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import proxsuite
+from numpy.typing import NDArray
+
+from controller.contacts import PlaneContact, stacked_rows, tangential_selection
+from controller.dynamics import DynamicsSnapshot
+from controller.tasks.task import Task
+
+Array = NDArray[np.float64]
+
+WRENCH_COSTS: tuple[str, ...] = ("resulting", "literal")
+_INF = 1e20
+_SOLVED = (
+    proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED,
+    proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE,
+)
+
+
+@dataclass(frozen=True)
+class QpProblem:
+    """The assembled QP in proxsuite's form: min ½ρᵀHρ + gᵀρ s.t. Aρ = b, l ≤ Cρ ≤ u."""
+
+    h: Array
+    g: Array
+    a: Array
+    b: Array
+    c: Array
+    l: Array
+    u: Array
+
+
+@dataclass(frozen=True)
+class QpResult:
+    """Outcome of one solve.
+
+    Attributes:
+        ok: solver reported a solution.
+        status: proxsuite status name.
+        iterations: solver iterations.
+        rho: decision variables.
+        torque: Γ(ρ) (k,) [N·m], before any clamping.
+        contact_wrench: predicted F_c(ρ) (c,) [N, N·m].
+        xdd_opt: ẍ^opt (or F^opt) over all task rows (Σd,) — the reference itself for fixed tasks.
+    """
+
+    ok: bool
+    status: str
+    iterations: int
+    rho: Array
+    torque: Array
+    contact_wrench: Array
+    xdd_opt: Array
+
+
+class TaskOrientedQp:
+    """Owns one proxsuite dense QP for a fixed task/contact structure."""
+
+    def __init__(
+        self,
+        tasks: Sequence[Task],
+        contacts: Sequence[PlaneContact],
+        torque_lower: Array,
+        torque_upper: Array,
+        wrench_cost: str = "resulting",
+        eps_abs: float = 1e-6,
+        max_iter: int = 200,
+    ) -> None:
+        if wrench_cost not in WRENCH_COSTS:
+            raise ValueError(f"unknown wrench_cost {wrench_cost!r}; allowed: {', '.join(WRENCH_COSTS)}")
+        self.tasks = tuple(tasks)
+        self.contacts = tuple(contacts)
+        self.wrench_cost = wrench_cost
+        self.tau_lo = np.asarray(torque_lower, dtype=float)
+        self.tau_hi = np.asarray(torque_upper, dtype=float)
+        k = self.tau_lo.size
+        rows, amend, force, limits = [], [], [], []
+        start = 0
+        for t in self.tasks:
+            idx = list(range(start, start + t.dim))
+            start += t.dim
+            rows.append(idx)
+            if t.amend:
+                amend.extend(idx)
+                if t.accel_limit is not None and not t.is_force:
+                    limits.append((idx, t.accel_limit))
+            if t.is_force:
+                force.extend(idx)
+        self.n_task_rows = start
+        self._amend = np.asarray(amend, dtype=np.intp)
+        self._fixed = np.setdiff1d(np.arange(start), self._amend)
+        self._force_rows = np.zeros(start, dtype=bool)
+        self._force_rows[force] = True
+        self.n_c = 6 * len(self.contacts)
+        self.n_var = self._amend.size + self.n_c
+        self._cc, self._dc = stacked_rows(self.contacts)
+        self._pf = tangential_selection(len(self.contacts))
+        self._pf = self._pf.T @ self._pf  # S_fᵀ S_f (diagonal 0/1)
+        limit_rows: list[int] = []
+        limit_vals: list[float] = []
+        amend_pos = {r: i for i, r in enumerate(amend)}
+        for idx, lim in limits:
+            limit_rows.extend(amend_pos[r] for r in idx)
+            limit_vals.extend([lim] * len(idx))
+        self._limit_rows = np.asarray(limit_rows, dtype=np.intp)
+        self._limit_vals = np.asarray(limit_vals, dtype=float)
+        self.n_eq = 6 if self.n_c > 0 else 0
+        self.n_in = self._cc.shape[0] + k + self._limit_rows.size
+        self._qp = proxsuite.proxqp.dense.QP(self.n_var, self.n_eq, self.n_in)
+        self._qp.settings.eps_abs = eps_abs
+        self._qp.settings.eps_rel = 0.0
+        self._qp.settings.max_iter = max_iter
+        self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self._initialised = False
+        self._snapshot: DynamicsSnapshot | None = None
+        self._weights_key: tuple[float, ...] | None = None
+        self._weights = np.ones(start)
+        self._contact_weight = 1.0
+        self._x_prev = np.zeros(self.n_var)
+        self._force_index = np.flatnonzero(self._force_rows)
+        self._g = np.zeros(self.n_var)
+        self._b = np.zeros(self.n_eq)
+        self._l = np.full(self.n_in, -_INF)
+        self._u = np.full(self.n_in, _INF)
+        if self._limit_rows.size:
+            n0 = self._cc.shape[0] + k
+            self._u[n0:] = self._limit_vals
+            self._l[n0:] = -self._limit_vals
+        self._g_wrench: Array | None = None
+        # per-snapshot matrices
+        self._t_rho = np.zeros((k, self.n_var))
+        self._e = np.zeros((self.n_c, self.n_var))
+        self._h = np.eye(self.n_var)
+        self._c = np.zeros((self.n_in, self.n_var))
+        self._a = np.zeros((self.n_eq, self.n_var))
+        self._hw = np.zeros((self._amend.size, self._amend.size))
+
+    # ---- configuration -------------------------------------------------------------------------
+    def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
+        """H_i = h_i I per task (priority order) and H_{m+1} = h_{m+1} I; takes effect at the next solve."""
+        per_row = np.concatenate(
+            [np.full(t.dim, float(h)) for t, h in zip(self.tasks, task_weights, strict=True)]
+        )
+        self._weights = per_row if per_row.size else np.zeros(0)
+        self._contact_weight = float(contact_weight)
+        self._weights_key = None  # force a matrix update
+
+    def set_torque_limits(self, lower: Array, upper: Array) -> None:
+        """Replace Γ_min, Γ_max [N·m] (k,)."""
+        self.tau_lo = np.asarray(lower, dtype=float)
+        self.tau_hi = np.asarray(upper, dtype=float)
+
+    # ---- per-snapshot ----------------------------------------------------------------------------
+    def _update_matrices(self, snap: DynamicsSnapshot) -> None:
+        t_amend = snap.t_tasks[:, self._amend]
+        self._t_rho = np.hstack([t_amend, snap.t_w])
+        self._e = snap.jbar_c_t_s @ self._t_rho  # E = J̄_cᵀ Sᵀ T  (c × n_var)
+        n_a = self._amend.size
+        hw = np.diag(self._weights[self._amend]) if n_a else np.zeros((0, 0))
+        if self._force_rows.any():  # Remark 1: Λ⁻ᵀ H Λ⁻¹ on force tasks
+            for t, s, lam in zip(self.tasks, snap.task_slices, snap.lambdas, strict=True):
+                if t.is_force and t.amend:
+                    pos = np.searchsorted(self._amend, np.arange(s.start, s.stop))
+                    lam_inv = np.linalg.pinv(lam)
+                    hw[np.ix_(pos, pos)] = lam_inv.T @ hw[np.ix_(pos, pos)] @ lam_inv
+        self._hw = hw
+        h = np.zeros((self.n_var, self.n_var))
+        h[:n_a, :n_a] = hw
+        hf = self._contact_weight
+        self._g_wrench = None
+        if self.n_c:
+            if self.wrench_cost == "resulting":
+                pe = self._pf @ self._e
+                h += hf * (self._e.T @ pe)
+                self._g_wrench = hf * pe.T  # g += h_{m+1} Eᵀ S_fᵀ S_f f₀
+            else:
+                h[n_a:, n_a:] += hf * self._pf
+            self._a = np.zeros((6, self.n_var))
+            self._a[:, n_a:] = snap.grasp
+        self._h = 0.5 * (h + h.T)
+        n_cc = self._cc.shape[0]
+        c = self._c
+        c[:n_cc] = self._cc @ self._e
+        k = self._t_rho.shape[0]
+        c[n_cc : n_cc + k] = self._t_rho
+        if self._limit_rows.size:
+            c[n_cc + k :] = 0.0
+            c[n_cc + k + np.arange(self._limit_rows.size), self._limit_rows] = 1.0
+        self._snapshot = snap
+        self._weights_key = (self._contact_weight,)
+
+    # ---- per-tick -------------------------------------------------------------------------------
+    def solve(
+        self,
+        snap: DynamicsSnapshot,
+        reference: Array,
+        drift: Array,
+        h: Array,
+        contact_drift: Array,
+    ) -> QpResult:
+        """Assemble the vectors of this tick and solve, warm-started.
+
+        Args:
+            snap: the newest dynamics snapshot.
+            reference: ẍ* (or F*) over all task rows (Σd,).
+            drift: c_i over all task rows (Σd,) (fresh this tick).
+            h: b + g (n,) (fresh this tick).
+            contact_drift: J̇_c q̇ (c,) (fresh this tick).
+        """
+        new_matrices = snap is not self._snapshot or self._weights_key is None
+        if new_matrices:
+            self._update_matrices(snap)
+        n_a, n_cc, k = self._amend.size, self._cc.shape[0], self._t_rho.shape[0]
+        # u₀: the parts of Γ that are not QP variables (eq. 12's Γ_gc and fixed tasks)
+        u0 = -drift
+        u0[self._force_index] = 0.0
+        if self._fixed.size:
+            u0[self._fixed] += reference[self._fixed]
+        gamma0 = snap.t_tasks @ u0
+        f0 = snap.jbar_c_t_s @ gamma0 - snap.jbar_c_t @ h + snap.lambda_c @ contact_drift
+        g, lower, upper = self._g, self._l, self._u
+        g[:n_a] = self._hw @ reference[self._amend]
+        g[:n_a] *= -1.0
+        g[n_a:] = 0.0
+        if self._g_wrench is not None:
+            g += self._g_wrench @ f0
+        upper[:n_cc] = self._dc - self._cc @ f0
+        upper[n_cc : n_cc + k] = self.tau_hi - gamma0
+        lower[n_cc : n_cc + k] = self.tau_lo - gamma0
+        qp = self._qp
+        if not self._initialised:
+            qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
+            self._initialised = True
+        elif new_matrices:
+            qp.update(
+                H=self._h, g=g, A=self._a, b=self._b, C=self._c, l=lower, u=upper, update_preconditioner=False
+            )
+        else:
+            qp.update(g=g, l=lower, u=upper, update_preconditioner=False)
+        qp.solve()
+        info = qp.results.info
+        status = info.status
+        x = qp.results.x
+        ok = status in _SOLVED and bool(np.isfinite(x).all())
+        if ok:
+            self._x_prev = x.copy()
+        rho = self._x_prev
+        torque = self._t_rho @ rho + gamma0
+        wrench = self._e @ rho + f0
+        xdd_opt = reference.copy()
+        xdd_opt[self._amend] = rho[:n_a]
+        return QpResult(ok, status.name, int(info.iter), rho, torque, wrench, xdd_opt)
+
+    @property
+    def problem(self) -> QpProblem:
+        """The QP of the last solve (matrices of the current snapshot, vectors of the last tick)."""
+        return QpProblem(self._h, self._g, self._a, self._b, self._c, self._l, self._u)
+
+    def reset(self) -> None:
+        """Forget the warm start (e.g. after a reset of the robot)."""
+        self._initialised = False
+        self._snapshot = None
+        self._x_prev = np.zeros(self.n_var)
+        self._qp = _fresh_like(self._qp, self.n_var, self.n_eq, self.n_in)
+
+
+def _fresh_like(old: proxsuite.proxqp.dense.QP, n: int, n_eq: int, n_in: int) -> proxsuite.proxqp.dense.QP:
+    qp = proxsuite.proxqp.dense.QP(n, n_eq, n_in)
+    for name in ("eps_abs", "eps_rel", "max_iter", "initial_guess"):
+        setattr(qp.settings, name, getattr(old.settings, name))
+    return qp

@@ -1,0 +1,193 @@
+"""The controller step: robot state + targets + newest snapshot → joint torques and diagnostics.
+
+No threads and no I/O here (the two-thread structure lives in ``loop.py``). One tick (Fig. 1, RT side):
+
+1. kinematics at (q, q̇): task values, ẋ, J̇ q̇; J̇_c q̇; h = b + g;
+2. PD references ẍ* (section IV) and the fresh drifts c_i = J̇_i q̇ − J_i Φ h − J_i J̄_c J̇_c q̇;
+3. the task-oriented QP (eq. 9–15), warm-started;
+4. Γ (eq. 12) clamped to the torque limits; predicted contact wrench (eq. 13).
+
+The non-RT side is :meth:`WholeBodyController.snapshot` (eq. 2–8, ``dynamics.py``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from controller.contacts import ROWS_PER_CONTACT, PlaneContact, stacked_rows
+from controller.dynamics import DynamicsSnapshot, compute_snapshot
+from controller.kinematics import Kinematics
+from controller.linalg import Decomposition
+from controller.qp import TaskOrientedQp
+from controller.tasks import Task, TaskStack, TaskTarget
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Numerical settings of the controller (see ``[controller]`` in docs/scenarios.md)."""
+
+    decomposition: Decomposition = "cod"
+    resolution: str = "dynamically_consistent"
+    wrench_cost: str = "resulting"
+    qp_eps_abs: float = 1e-6
+    qp_max_iter: int = 200
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """What one tick produces.
+
+    Attributes:
+        torque: Γ clamped to the limits (k,) [N·m] — the command to apply.
+        torque_raw: Γ(ρ) before clamping (k,) [N·m].
+        qp_ok, qp_status, qp_iterations: solver outcome (on failure the previous ρ is reused).
+        reference: ẍ* (or F*) over all task rows (Σd,).
+        xdd_opt: ẍ^opt over all task rows (Σd,).
+        amendment: ‖ẍ_i^opt − ẍ_i*‖ per task.
+        errors: x_d − x over all task rows (Σd,); task i's rows are ``task_slices[i]``.
+        contact_wrench: predicted F_c (c,) in the contact frames [N, N·m].
+        contact_margin: d − C F_c for each row of eq. 15 (11 per contact; ≥ 0 means satisfied).
+        snapshot_tick: tick of the snapshot used.
+        rt_ns: compute time of this tick [ns].
+    """
+
+    torque: Array
+    torque_raw: Array
+    qp_ok: bool
+    qp_status: str
+    qp_iterations: int
+    reference: Array
+    xdd_opt: Array
+    amendment: Array
+    errors: Array
+    contact_wrench: Array
+    contact_margin: Array
+    snapshot_tick: int
+    rt_ns: int
+
+
+class WholeBodyController:
+    """The paper's OS-WBC with the task-oriented QP, for one fixed set of tasks and contacts."""
+
+    def __init__(
+        self,
+        model: pin.Model,
+        tasks: Sequence[Task],
+        contacts: Sequence[PlaneContact],
+        torque_limit: Array,
+        task_weights: Sequence[float],
+        contact_weight: float = 1.0,
+        settings: ControllerSettings | None = None,
+    ) -> None:
+        """Args:
+        model: the Pinocchio model.
+        tasks: tasks in priority order (priority 1 first).
+        contacts: active plane contacts.
+        torque_limit: symmetric limits |Γ| ≤ torque_limit (k,) [N·m].
+        task_weights: h_i per task (H_i = h_i I).
+        contact_weight: h_{m+1} (H_{m+1} = h_{m+1} I).
+        settings: numerical settings.
+        """
+        self.settings = settings or ControllerSettings()
+        self.tasks = tuple(sorted(tasks, key=lambda t: t.priority))
+        self.contacts = tuple(contacts)
+        self.kin_rt = Kinematics(model)
+        self.kin_nonrt = Kinematics(model)
+        self.torque_limit = np.asarray(torque_limit, dtype=float)
+        self.qp = TaskOrientedQp(
+            self.tasks,
+            self.contacts,
+            -self.torque_limit,
+            self.torque_limit,
+            wrench_cost=self.settings.wrench_cost,
+            eps_abs=self.settings.qp_eps_abs,
+            max_iter=self.settings.qp_max_iter,
+        )
+        self.qp.set_weights(task_weights, contact_weight)
+        self._cc, self._dc = stacked_rows(self.contacts)
+        self.stack = TaskStack(self.tasks)
+        self.task_slices = self.stack.slices
+        self._last_torque = np.zeros(self.torque_limit.size)
+
+    # ---- configuration (applied between ticks) ----------------------------------------------------
+    def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
+        """Change H_i and H_{m+1}."""
+        self.qp.set_weights(task_weights, contact_weight)
+
+    def set_torque_limit(self, torque_limit: Array) -> None:
+        """Change the symmetric torque limits [N·m] (k,)."""
+        self.torque_limit = np.asarray(torque_limit, dtype=float)
+        self.qp.set_torque_limits(-self.torque_limit, self.torque_limit)
+
+    # ---- non-RT ---------------------------------------------------------------------------------------
+    def snapshot(self, q: Array, tick: int = 0) -> DynamicsSnapshot:
+        """The contact-constrained dynamics parameters at q (the non-RT thread's work)."""
+        s = self.settings
+        return compute_snapshot(
+            self.kin_nonrt, q, self.tasks, self.contacts, tick, s.decomposition, s.resolution
+        )
+
+    # ---- RT ---------------------------------------------------------------------------------------
+    def measure(self, q: Array, v: Array) -> None:
+        """Update the RT kinematics at (q, q̇): frames, velocities, drifts, h = b + g."""
+        self.kin_rt.update_motion(q, v)
+
+    def hold_targets(self, q: Array, v: Array) -> list[TaskTarget]:
+        """Targets holding every task at its value at (q, q̇)."""
+        self.measure(q, v)
+        return self.stack.hold_targets(self.kin_rt)
+
+    def contact_drift(self) -> Array:
+        """J̇_c q̇ stacked over the contacts (c,), after :meth:`measure`."""
+        if not self.contacts:
+            return np.zeros(0)
+        return np.concatenate([self.kin_rt.contact_drift(c.frame_id) for c in self.contacts])
+
+    def step(
+        self,
+        q: Array,
+        v: Array,
+        targets: Sequence[TaskTarget],
+        snap: DynamicsSnapshot,
+        measured: bool = False,
+    ) -> StepOutput:
+        """One RT tick; ``measured=True`` when :meth:`measure` was already called at (q, v)."""
+        start = time.perf_counter_ns()
+        if not measured:
+            self.measure(q, v)
+        stack = self.stack
+        reference = stack.evaluate(self.kin_rt, targets).copy()
+        a_c = self.contact_drift()
+        h = self.kin_rt.h
+        drift = stack.drift - snap.j_phi @ h - snap.j_jbar_c @ a_c  # c_i, fresh every tick
+        result = self.qp.solve(snap, reference, drift, h, a_c)
+        torque = np.clip(result.torque, -self.torque_limit, self.torque_limit)
+        if not np.all(np.isfinite(torque)):
+            torque = self._last_torque.copy()
+        self._last_torque = torque
+        return StepOutput(
+            torque=torque,
+            torque_raw=result.torque,
+            qp_ok=result.ok,
+            qp_status=result.status,
+            qp_iterations=result.iterations,
+            reference=reference,
+            xdd_opt=result.xdd_opt,
+            amendment=stack.norms(result.xdd_opt - reference),
+            errors=stack.error.copy(),
+            contact_wrench=result.contact_wrench,
+            contact_margin=self._dc - self._cc @ result.contact_wrench,
+            snapshot_tick=snap.tick,
+            rt_ns=time.perf_counter_ns() - start,
+        )
+
+
+__all__ = ["ROWS_PER_CONTACT", "ControllerSettings", "StepOutput", "WholeBodyController"]

@@ -1,0 +1,265 @@
+"""Oracles 1–4 of design.md §4 on the full robot at seeded random states, to 1e-8.
+
+Every check compares the controller's operational-space algebra against the KKT solve of eq. 1
+(tests/oracle.py), never against itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from controller.contacts import PlaneContact, stacked_rows
+from controller.dynamics import compute_snapshot
+from controller.kinematics import Kinematics
+from controller.linalg import cod, dc_inverse, svd_rank_revealing
+from controller.model import load_robot
+from controller.qp import TaskOrientedQp
+from controller.tasks import Task, TaskStack, build_task
+from controller.tasks.parts import ComPart, FrameOrientationPart, FramePositionPart, PosturePart
+from tests.oracle import KktOracle
+
+TOL = 1e-8
+SEEDS = range(4)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot("wall")
+
+
+def make_tasks(robot, spec):
+    tasks = []
+    for prio, (name, kind, frame, axes) in enumerate(spec, start=1):
+        tasks.append(
+            build_task(
+                name=name,
+                kind=kind,
+                frame=frame,
+                axes=axes,
+                priority=prio,
+                kp=100.0,
+                kv=20.0,
+                frame_ids=robot.frame_ids,
+                nv=robot.nv,
+            )
+        )
+    return tasks
+
+
+TABLE1 = [
+    ("com", "com", "", ()),
+    ("rhand_pos", "position", "rhand", ()),
+    ("trunk_ori", "orientation", "trunk", ()),
+    ("torso_ori", "orientation", "torso", (0, 2)),
+    ("rhand_ori", "orientation", "rhand", ()),
+]
+TABLE2 = [
+    ("com_trunk", "com_orientation", "trunk", ()),
+    ("lelbow", "pose", "lelbow", ()),
+    ("lhand", "pose", "lhand", ()),
+    ("posture", "posture", "", ()),
+]
+
+
+def make_contacts(robot, frames=("lsole", "rsole", "lpalm")):
+    """The paper's coefficients (section IV): feet μ 0.5, CoP ±75 × ±50 mm; palm μ 0.05, CoP ±5 mm."""
+    out = []
+    for f in frames:
+        if f.endswith("palm"):
+            out.append(PlaneContact(f, f, robot.frame_id(f), 0.05, -30.0, (-0.005, 0.005), (-0.005, 0.005)))
+        else:
+            out.append(PlaneContact(f, f, robot.frame_id(f), 0.5, -30.0, (-0.075, 0.075), (-0.05, 0.05)))
+    return out
+
+
+def random_state(robot, seed):
+    rng = np.random.default_rng(seed)
+    q = robot.standing_q.copy()
+    q[:3] += rng.normal(0, 0.05, 3)
+    quat = pin.Quaternion(pin.exp3(rng.normal(0, 0.2, 3)) @ pin.Quaternion(q[3:7]).matrix())
+    q[3:7] = quat.coeffs()
+    lo, hi = robot.joint_lower, robot.joint_upper
+    q[7:] = np.clip(q[7:] + rng.normal(0, 0.3, robot.k), lo + 0.05, hi - 0.05)
+    v = rng.normal(0, 0.5, robot.nv)
+    return q, v
+
+
+def task_acceleration(oracle: KktOracle, task: Task, qdd: np.ndarray) -> np.ndarray:
+    """ẍ of a task's selected rows from the oracle's q̈ (Pinocchio kinematics, not the controller's)."""
+    rows = []
+    for part in task.parts:
+        if isinstance(part, ComPart):
+            rows.append(oracle.com_acceleration(qdd))
+        elif isinstance(part, FramePositionPart):
+            rows.append(oracle.frame_acceleration(part.frame_id, qdd)[:3])
+        elif isinstance(part, FrameOrientationPart):
+            rows.append(oracle.frame_acceleration(part.frame_id, qdd)[3:])
+        elif isinstance(part, PosturePart):
+            rows.append(qdd[6:])
+    return np.concatenate(rows)[list(task.rows)]
+
+
+def drifts(robot, tasks, contacts, q, v, snap):
+    kin = Kinematics(robot.pin_model)
+    kin.update_motion(q, v)
+    stack = TaskStack(tasks)
+    stack.evaluate(kin, stack.hold_targets(kin))
+    jdq = stack.drift.copy()
+    a_c = np.concatenate([kin.contact_drift(c.frame_id) for c in contacts])
+    return jdq - snap.j_phi @ kin.h - snap.j_jbar_c @ a_c, kin.h, a_c
+
+
+def torque_from(snap, u, f_opt):
+    return snap.t_tasks @ u + snap.t_w @ f_opt
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("decomposition", ["cod", "svd"])
+def test_feasible_tasks_are_all_exact(robot, seed, decomposition):
+    """Oracle 1: with non-conflicting feasible tasks every task meets its ẍ_i* (Table 1, three contacts)."""
+    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
+    q, v = random_state(robot, seed)
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts, decomposition=decomposition)
+    assert snap.w_rank == robot.nv - 18
+    c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
+    rng = np.random.default_rng(100 + seed)
+    xdd = rng.normal(0, 1.0, c.size)
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    qdd, _ = oracle.solve(torque_from(snap, xdd - c, np.zeros(18)))
+    for t, s in zip(tasks, snap.task_slices, strict=True):
+        np.testing.assert_allclose(task_acceleration(oracle, t, qdd), xdd[s], atol=TOL, err_msg=t.name)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_lower_tasks_never_move_higher_ones(robot, seed):
+    """Oracle 1: changing ẍ_2*… leaves task 1 unchanged, also when a lower task conflicts (Table 2)."""
+    tasks, contacts = make_tasks(robot, TABLE2), make_contacts(robot, ("lsole", "rsole"))
+    q, v = random_state(robot, seed)
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    rng = np.random.default_rng(200 + seed)
+    xdd = rng.normal(0, 1.0, c.size)
+    base, _ = oracle.solve(torque_from(snap, xdd - c, np.zeros(12)))
+    for level in range(1, len(tasks)):
+        other = xdd.copy()
+        for s in snap.task_slices[level:]:
+            other[s] += rng.normal(0, 5.0, s.stop - s.start)
+        qdd, _ = oracle.solve(torque_from(snap, other - c, np.zeros(12)))
+        for t in tasks[:level]:
+            np.testing.assert_allclose(
+                task_acceleration(oracle, t, qdd),
+                task_acceleration(oracle, t, base),
+                atol=TOL,
+                err_msg=t.name,
+            )
+    # the first two tasks are met exactly, the posture (rank-deficient last level) is not
+    for t, s in zip(tasks[:2], snap.task_slices[:2], strict=True):
+        np.testing.assert_allclose(task_acceleration(oracle, t, base), xdd[s], atol=TOL)
+    assert not snap.task_full_rank[-1]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_contact_wrench_prediction(robot, seed):
+    """Oracle 2: F_c of the KKT solve equals eq. 13 at the same ρ; G F_c^opt = 0 ⇒ ΔF_c = F_c^opt."""
+    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
+    q, v = random_state(robot, seed)
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    c, h, a_c = drifts(robot, tasks, contacts, q, v, snap)
+    rng = np.random.default_rng(300 + seed)
+    xdd = rng.normal(0, 1.0, c.size)
+    null_g = svd_rank_revealing(snap.grasp).null_basis
+    f_opt = null_g @ rng.normal(0, 20.0, null_g.shape[1])
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    gamma = torque_from(snap, xdd - c, f_opt)
+    _, f_kkt = oracle.solve(gamma)
+    predicted = snap.jbar_c_t_s @ gamma - (snap.jbar_c_t @ h - snap.lambda_c @ a_c)  # eq. 8
+    np.testing.assert_allclose(predicted, f_kkt, atol=1e-7 * max(1.0, np.abs(f_kkt).max()))
+    _, f_zero = oracle.solve(torque_from(snap, xdd - c, np.zeros(18)))
+    np.testing.assert_allclose(f_kkt - f_zero, f_opt, atol=1e-7 * np.abs(f_opt).max())
+    np.testing.assert_allclose(snap.grasp @ (f_kkt - f_zero), 0.0, atol=1e-7 * np.abs(f_opt).max())
+    qdd_opt, _ = oracle.solve(gamma)
+    qdd_zero, _ = oracle.solve(torque_from(snap, xdd - c, np.zeros(18)))
+    np.testing.assert_allclose(qdd_opt, qdd_zero, atol=TOL)  # Γ_c leaves q̈ unchanged
+
+
+def test_cod_equals_svd_on_rank_deficient_inputs():
+    """Oracle 3: COD pseudo-inverse, null space and the dynamically consistent inverse equal the SVD's."""
+    rng = np.random.default_rng(7)
+    for m, n, r in [(28, 28, 16), (6, 28, 5), (30, 12, 7)]:
+        y = rng.normal(size=(m, r)) @ rng.normal(size=(r, n))
+        a, b = cod(y), svd_rank_revealing(y)
+        assert a.rank == b.rank == r
+        np.testing.assert_allclose(a.pinv, b.pinv, atol=1e-10)
+        np.testing.assert_allclose(a.null_basis @ a.null_basis.T, b.null_basis @ b.null_basis.T, atol=1e-10)
+        wroot = rng.normal(size=(n, n))
+        weight = wroot @ wroot.T + n * np.eye(n)
+        np.testing.assert_allclose(dc_inverse(y, weight, "cod"), dc_inverse(y, weight, "svd"), atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_dc_inverse_of_s_nc_is_phi_s_w_pinv(robot, seed):
+    """Eq. 17–20 with Y = S N_c and weight A give Φ Sᵀ W⁺ (the closed form the controller uses)."""
+    contacts = make_contacts(robot)
+    q, v = random_state(robot, seed)
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    kkt_inv = np.linalg.inv(oracle.kkt)
+    phi = kkt_inv[: robot.nv, : robot.nv]  # the KKT inverse's top-left block is Φ = A⁻¹ N_cᵀ
+    a_inv = np.linalg.inv(oracle.a)
+    jbar = a_inv @ oracle.jc.T @ np.linalg.inv(oracle.jc @ a_inv @ oracle.jc.T)
+    s_nc = (np.eye(robot.nv) - jbar @ oracle.jc)[6:]
+    w = phi[6:, 6:]
+    expected = phi[:, 6:] @ np.linalg.pinv(w, rcond=1e-9, hermitian=True)
+    got = dc_inverse(s_nc, oracle.a, "cod")
+    np.testing.assert_allclose(got, expected, atol=1e-8 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_qp_solution_meets_every_row_and_stays_dynamically_consistent(robot, seed):
+    """Oracle 4: at the QP solution every inequality row holds, G F_c^opt = 0, and applying Γ in the KKT
+    system realises ẍ^opt exactly for every (feasible) task."""
+    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
+    q = robot.standing_q.copy()
+    v = np.random.default_rng(seed).normal(0, 0.2, robot.nv)
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    c, h, a_c = drifts(robot, tasks, contacts, q, v, snap)
+    limit = robot.torque_limits.copy()
+    qp = TaskOrientedQp(tasks, contacts, -limit, limit)
+    qp.set_weights([1e7, 1e7, 1e3, 1e3, 1e3], 1.0)
+    ref = np.random.default_rng(400 + seed).normal(0, 3.0, c.size)
+    res = qp.solve(snap, ref, c, h, a_c)
+    assert res.ok, res.status
+    cc, dc = stacked_rows(tuple(contacts))
+    assert np.all(cc @ res.contact_wrench <= dc + 1e-5)
+    assert np.all(np.abs(res.torque) <= limit + 1e-5)
+    np.testing.assert_allclose(snap.grasp @ res.rho[-18:], 0.0, atol=1e-5)
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    qdd, f_kkt = oracle.solve(res.torque)
+    np.testing.assert_allclose(f_kkt, res.contact_wrench, atol=1e-6 * np.abs(f_kkt).max())
+    for t, s in zip(tasks, snap.task_slices, strict=True):
+        np.testing.assert_allclose(
+            task_acceleration(oracle, t, qdd), res.xdd_opt[s], atol=TOL, err_msg=t.name
+        )
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_pseudo_inverse_resolution_breaks_dynamic_consistency(robot, seed):
+    """Oracle 4 (second half): the pseudo-inverse J̃ misses task 1 measurably where ours is exact."""
+    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
+    q, v = random_state(robot, seed)
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    rng = np.random.default_rng(500 + seed)
+    misses = {}
+    for resolution in ("dynamically_consistent", "pseudo_inverse"):
+        snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts, resolution=resolution)
+        c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
+        xdd = np.random.default_rng(600 + seed).normal(0, 1.0, c.size)
+        qdd, _ = oracle.solve(torque_from(snap, xdd - c, np.zeros(18)))
+        misses[resolution] = np.linalg.norm(
+            task_acceleration(oracle, tasks[0], qdd) - xdd[snap.task_slices[0]]
+        )
+    del rng
+    assert misses["dynamically_consistent"] < TOL
+    assert misses["pseudo_inverse"] > 1e-3

@@ -1,0 +1,68 @@
+"""Desired task trajectories x_d(t), ẋ_d(t), ẍ_d(t): held initial values plus scripted offsets.
+
+A scenario's motions (``trajectory.py``) are offsets on a task's selected rows. Position rows add to the
+held position; orientation rows rotate the held orientation about world axes (R_d = exp(δ) R₀); joint
+rows add to the held joint angles. Live commands (the Zenoh issue) replace the held value of a task.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from controller.scenario import MotionSpec
+from controller.tasks import Task, TaskTarget
+from controller.trajectory import offsets_at
+
+Array = NDArray[np.float64]
+
+
+class TargetGenerator:
+    """Targets of every task at time t (one generator per controller, RT-thread only)."""
+
+    def __init__(self, tasks: Sequence[Task], motions: Sequence[MotionSpec] = ()) -> None:
+        self.tasks = tuple(tasks)
+        self.motions = tuple(motions)
+        self._moving = {m.task for m in self.motions}
+        self.base: list[TaskTarget] = []
+
+    def hold(self, targets: Sequence[TaskTarget]) -> None:
+        """Hold every task at these targets (its measured values, at start and after a reset)."""
+        self.base = list(targets)
+
+    def set_base(self, index: int, target: TaskTarget) -> None:
+        """Replace the held target of task ``index`` (a live command)."""
+        self.base[index] = target
+
+    def at(self, t: float) -> list[TaskTarget]:
+        """The targets at time t [s] since the scenario started."""
+        out = []
+        for task, base in zip(self.tasks, self.base, strict=True):
+            if task.name not in self._moving:
+                out.append(base)
+                continue
+            pos, vel, acc = offsets_at(self.motions, task.name, task.dim, t)
+            out.append(_offset(task, base, pos, vel, acc))
+        return out
+
+
+def _offset(task: Task, base: TaskTarget, pos: Array, vel: Array, acc: Array) -> TaskTarget:
+    full_pos = np.zeros(task.full_dim)
+    full_pos[list(task.rows)] = pos
+    full_vel = base.velocity.copy()
+    full_vel[list(task.rows)] += vel
+    full_acc = base.acceleration.copy()
+    full_acc[list(task.rows)] += acc
+    values = []
+    start = 0
+    for part, value in zip(task.parts, base.values, strict=True):
+        delta = full_pos[start : start + part.dim]
+        start += part.dim
+        if part.rotational:
+            values.append(pin.exp3(delta) @ value)
+        else:
+            values.append(value + delta)
+    return TaskTarget(tuple(values), full_vel, full_acc, base.force)

@@ -35,6 +35,12 @@ Array = NDArray[np.float64]
 
 WRENCH_COSTS: tuple[str, ...] = ("resulting", "literal")
 _INF = 1e20
+#: Largest weight the solver sees [-]. The dual residual of a solve bottoms out at ~1e-16 of |g| ≈ h·|ẍ*|:
+#: with H_1 = 10¹¹ (five priority levels 10² apart) that floor is 3·10⁻⁶, above eps_abs = 10⁻⁶, and proxsuite
+#: hit its iteration cap on every tick with an active CoP bound (measured). Scaling the whole cost (same
+#: minimiser) so that max h ≤ 10⁷ — the top weight of eq. 21 — keeps the floor at ~10⁻¹⁰; H_{m+1} then
+#: becomes ≥ 10⁻⁴, which leaves F_c within ~10⁻² N of its optimum at eps_abs = 10⁻⁶.
+COST_SCALE_MAX = 1e7
 _SOLVED = (
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED,
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE,
@@ -134,8 +140,13 @@ class TaskOrientedQp:
         self._qp.settings.eps_abs = eps_abs
         self._qp.settings.eps_rel = 0.0
         self._qp.settings.max_iter = max_iter
+        self._qp.settings.max_iter_in = max_iter
         self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self._initialised = False
+        #: Solves retried with a fresh preconditioner (see :meth:`solve`).
+        self.retries = 0
+        #: Factor applied to every weight before solving (see COST_SCALE_MAX).
+        self.cost_scale = 1.0
         self._snapshot: DynamicsSnapshot | None = None
         self._weights_key: tuple[float, ...] | None = None
         self._weights = np.ones(start)
@@ -180,7 +191,10 @@ class TaskOrientedQp:
         self._t_rho = np.hstack([t_amend, snap.t_w])
         self._e = snap.jbar_c_t_s @ self._t_rho  # E = J̄_cᵀ Sᵀ T  (c × n_var)
         n_a = self._amend.size
-        hw = np.diag(self._weights[self._amend]) if n_a else np.zeros((0, 0))
+        # Scale the whole cost so that its largest weight is at most COST_SCALE_MAX (same minimiser).
+        largest = max([self._contact_weight, *self._weights[self._amend].tolist()])
+        self.cost_scale = min(1.0, COST_SCALE_MAX / largest)
+        hw = np.diag(self.cost_scale * self._weights[self._amend]) if n_a else np.zeros((0, 0))
         if self._force_rows.any():  # Remark 1: Λ⁻ᵀ H Λ⁻¹ on force tasks
             for t, s, lam in zip(self.tasks, snap.task_slices, snap.lambdas, strict=True):
                 if t.is_force and t.amend:
@@ -190,7 +204,7 @@ class TaskOrientedQp:
         self._hw = hw
         h = np.zeros((self.n_var, self.n_var))
         h[:n_a, :n_a] = hw
-        hf = self._contact_weight
+        hf = self.cost_scale * self._contact_weight
         self._g_wrench = None
         if self.n_c:
             if self.wrench_cost == "resulting":
@@ -263,6 +277,15 @@ class TaskOrientedQp:
             qp.update(g=g, l=lower, u=upper, update_preconditioner=False)
         qp.solve()
         info = qp.results.info
+        if info.status not in _SOLVED:
+            # The preconditioner is only refreshed at init (updating it costs ~200 µs); when the active set
+            # changes a lot (a CoP reaching its bound) the stale one can stall the solver. Retry once on a fresh solver, cold, with
+            # a preconditioner computed for this very problem — measured: 5 iterations where 200 failed.
+            self.retries += 1
+            qp = self._qp = _fresh_like(qp, self.n_var, self.n_eq, self.n_in)
+            qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
+            qp.solve()
+            info = qp.results.info
         status = info.status
         x = qp.results.x
         ok = status in _SOLVED and bool(np.isfinite(x).all())
@@ -273,7 +296,7 @@ class TaskOrientedQp:
         wrench = self._e @ rho + f0
         xdd_opt = reference.copy()
         xdd_opt[self._amend] = rho[:n_a]
-        return QpResult(ok, status.name, int(info.iter), rho, torque, wrench, xdd_opt)
+        return QpResult(ok, status.name, int(info.iter_ext), rho, torque, wrench, xdd_opt)
 
     @property
     def problem(self) -> QpProblem:
@@ -290,6 +313,6 @@ class TaskOrientedQp:
 
 def _fresh_like(old: proxsuite.proxqp.dense.QP, n: int, n_eq: int, n_in: int) -> proxsuite.proxqp.dense.QP:
     qp = proxsuite.proxqp.dense.QP(n, n_eq, n_in)
-    for name in ("eps_abs", "eps_rel", "max_iter", "initial_guess"):
+    for name in ("eps_abs", "eps_rel", "max_iter", "max_iter_in", "initial_guess"):
         setattr(qp.settings, name, getattr(old.settings, name))
     return qp

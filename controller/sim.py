@@ -41,6 +41,10 @@ class SimState:
     v: np.ndarray
 
 
+#: Initial penetration of soles (and palm) into floor (and wall) at reset [m]: below the ~8.5 µm steady state.
+CONTACT_PRELOAD = 5e-6
+
+
 class Sim:
     """MuJoCo stepping of one ``RobotModel`` scene.
 
@@ -84,7 +88,15 @@ class Sim:
     def reset(self, q: np.ndarray | None = None) -> None:
         """Reset to the standing posture (or ``q``, Pinocchio convention) at rest, zero torque, t = 0."""
         mujoco.mj_resetData(self._model, self._data)
-        self._data.qpos[:] = self.robot.standing_qpos if q is None else qpos_from_pin(np.asarray(q))
+        if q is None:
+            self._data.qpos[:] = self.robot.standing_qpos
+            # The IK puts soles and palm exactly on their surfaces (distance 0), where MuJoCo's contact detection
+            # is a coin flip: start them engaged, pressed in by about the steady-state penetration.
+            self._data.qpos[2] -= CONTACT_PRELOAD
+            if self.robot.scene == "wall":
+                self._data.qpos[1] += CONTACT_PRELOAD
+        else:
+            self._data.qpos[:] = qpos_from_pin(np.asarray(q))
         mujoco.mj_forward(self._model, self._data)
 
     def state(self) -> SimState:

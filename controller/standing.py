@@ -2,7 +2,8 @@
 
 Priority 1 (solved exactly): both soles flat on the floor at ``(0, ±w, floor_z)`` with the foot axes aligned
 with the world (w is the hip width: the ankles' lateral offset at the zero posture), the CoM horizontally at
-the midpoint of the soles and, for the wall scene, the left palm flat on the wall: its contact frame's z axis
+the midpoint of the soles (shifted towards the wall by ``palm_push`` · ``palm_height`` / (m g) when the palm
+presses a wall) and, for the wall scene, the left palm flat on the wall: its contact frame's z axis
 (pointing into the hand) equal to world −y, its origin on the wall surface at ``palm_height``.
 Priority 2 (least squares in the null space of priority 1): the bent-knee "home" posture of the robot
 description and an upright trunk. Joints are kept ``joint_margin`` inside their ranges.
@@ -52,6 +53,11 @@ class StandingSpec:
         wall_y: y of a wall surface facing −y on the robot's left [m]; None for no wall contact.
         palm_height: Height of the left palm centre on the wall above the floor [m].
         palm_x: Forward position of the left palm on the wall [m]; None leaves it to the posture.
+        palm_push: Force with which the palm is expected to press the wall [N]: the contact's |ε| = 30 N of
+            the paper. The CoM is shifted towards the wall by palm_push · palm_height / (m g) so that the
+            wall's push and gravity balance over the feet and both soles carry the same load (without the
+            shift the left sole carried 176 N and the right 464 N, and the lighter foot's CoP saturated
+            first as soon as the CoM moved).
         joint_margin: Distance kept from every joint limit [rad].
         trunk_weight: Weight of the upright-trunk residual against the joint posture residual (1 per joint).
         damping: λ of the damped least-squares steps [m, rad]; it slows, never biases, the solution.
@@ -61,6 +67,7 @@ class StandingSpec:
     wall_y: float | None = None
     palm_height: float = 1.0
     palm_x: float | None = None
+    palm_push: float = 30.0
     joint_margin: float = 0.05
     trunk_weight: float = 3.0
     damping: float = 1e-4
@@ -124,7 +131,11 @@ def _primary(
         errors.append(error)
         jacs.append(jac)
     com_jac = pin.jacobianCenterOfMass(model, data, q, False)  # (3, nv), also sets data.com[0]
-    errors.append(data.com[0][:2])  # the soles' midpoint is the origin
+    com_y = 0.0  # the soles' midpoint is the origin
+    if spec.wall_y is not None:
+        weight = pin.computeTotalMass(model) * 9.81
+        com_y = spec.palm_push * spec.palm_height / weight  # [m] towards the wall
+    errors.append(data.com[0][:2] - (0.0, com_y))
     jacs.append(com_jac[:2])
     if spec.wall_y is not None:
         error, jac = _palm_on_wall(model, data, frames["lpalm"], spec)

@@ -7,9 +7,11 @@ so the joined profile is C² everywhere.
 
 Shapes (A = ``motion.amplitude``, T = ``motion.duration``, t₀ = ``motion.start``):
 
-- ``"updown"``: 0 → +A over T/4, +A → −A over T/2, −A → 0 over T/4 (Fig. 4). The middle segment travels twice
-  the distance in twice the time, so all three segments share the same peak speed 7.5·A/T; the peak
-  acceleration is 92.4·A/T² in the outer quarters.
+- ``"updown"``: 0 → +A over a·T, +A → −A over (1 − 2a)·T, −A → 0 over a·T with a = 1/(2 + √2) ≈ 0.293
+  (Fig. 4). This split minimises the peak acceleration of the three rest-to-rest quintics (the middle one
+  travels 2A): 67.3·A/T² against 92.4·A/T² for T/4, T/2, T/4. For scenario #1 (A = 25 mm, T = 2 s, CoM
+  0.915 m high) the reference's ZMP then stays within ~62 mm of the start instead of 77 mm — inside the
+  feet's ±75 mm CoP bounds, as the paper designed scenario #1 ("without saturating inequality constraints").
 - ``"ramp"``: 0 → +A over T, then holds +A. The paper says "cubic spline" for scenario #3; a cubic cannot have
   zero acceleration at both ends, so this uses the quintic (C²) instead.
 
@@ -29,9 +31,13 @@ from controller.scenario import MOTION_SHAPES, MotionSpec
 
 FloatArray = npt.NDArray[np.float64]
 
+#: First knot of "updown" as a fraction of the duration: a = 1/(2 + √2) ≈ 0.293 gives the outer segments
+#: (A in a·T) and the middle one (2A in (1 − 2a)·T) the same peak acceleration (10/√3)·A/(a·T)².
+UPDOWN_KNOT = 1.0 / (2.0 + np.sqrt(2.0))
+
 #: Knots of each shape as (fraction of the duration, value in units of the amplitude).
 _KNOTS: dict[str, tuple[tuple[float, float], ...]] = {
-    "updown": ((0.0, 0.0), (0.25, 1.0), (0.75, -1.0), (1.0, 0.0)),
+    "updown": ((0.0, 0.0), (UPDOWN_KNOT, 1.0), (1.0 - UPDOWN_KNOT, -1.0), (1.0, 0.0)),
     "ramp": ((0.0, 0.0), (1.0, 1.0)),
 }
 assert set(_KNOTS) == set(MOTION_SHAPES)

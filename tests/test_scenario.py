@@ -336,14 +336,20 @@ def test_finite_differences_match_velocity_and_acceleration(motion: MotionSpec) 
 
 def test_updown_boundary_values() -> None:
     a, t0, T = UPDOWN.amplitude, UPDOWN.start, UPDOWN.duration
-    at_rest = {t0 - 1: 0.0, t0: 0.0, t0 + T / 4: a, t0 + 3 * T / 4: -a, t0 + T: 0.0, t0 + T + 1: 0.0}
+    k = 1.0 / (2.0 + np.sqrt(2.0))
+    at_rest = {t0 - 1: 0.0, t0: 0.0, t0 + k * T: a, t0 + (1 - k) * T: -a, t0 + T: 0.0, t0 + T + 1: 0.0}
     for t, x in at_rest.items():  # knots: zero velocity and acceleration
         assert motion_offset(UPDOWN, t) == pytest.approx((x, 0.0, 0.0), abs=1e-12)
     offset, velocity, acceleration = motion_offset(UPDOWN, t0 + T / 2)  # mid-swing: fastest, no acceleration
     assert (offset, acceleration) == pytest.approx((0.0, 0.0), abs=1e-12)
-    assert velocity == pytest.approx(-7.5 * a / T)
-    peak_speed = max(abs(motion_offset(UPDOWN, t)[1]) for t in np.linspace(t0, t0 + T, 4001))
-    assert peak_speed == pytest.approx(7.5 * a / T, rel=1e-6)  # equal peak speed in all three segments
+    assert velocity == pytest.approx(-1.875 * 2 * a / ((1 - 2 * k) * T))  # quintic peak speed 15/8 · D/t
+    times = np.linspace(t0, t0 + T, 8001)
+    accel = np.array([motion_offset(UPDOWN, t)[2] for t in times])
+    peak = 10 / np.sqrt(3) * a / (k * T) ** 2  # quintic peak acceleration (10/√3) · D/t²
+    outer = np.abs(accel[(times < t0 + k * T) | (times > t0 + (1 - k) * T)]).max()
+    middle = np.abs(accel[(times > t0 + k * T) & (times < t0 + (1 - k) * T)]).max()
+    assert outer == pytest.approx(peak, rel=1e-4)
+    assert middle == pytest.approx(peak, rel=1e-4)  # the split equalises the peak accelerations
 
 
 def test_ramp_boundary_values_and_hold() -> None:

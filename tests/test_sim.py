@@ -9,7 +9,7 @@ import pytest
 
 from controller.errors import ModelError
 from controller.model import RobotModel, load_robot
-from controller.sim import Sim
+from controller.sim import CONTACT_PRELOAD, Sim
 from controller.standing import StandingSpec, hip_width
 
 GRAVITY = 9.81  # [m/s²]
@@ -53,7 +53,10 @@ def test_standing_soles_flat_parallel_and_com_over_support(robot: RobotModel) ->
         np.testing.assert_allclose(sole.translation, [0.0, y, 0.0], atol=1e-9)
         np.testing.assert_allclose(sole.rotation, np.eye(3), atol=1e-9)  # level and parallel
     com = pin.centerOfMass(model, data, q)
-    np.testing.assert_allclose(com[:2], 0.5 * (soles[0].translation + soles[1].translation)[:2], atol=1e-9)
+    midpoint = 0.5 * (soles[0].translation + soles[1].translation)[:2]
+    if robot.scene == "wall":  # shifted towards the wall so that the palm's 30 N push and gravity balance
+        midpoint[1] += 30.0 * 1.0 / (robot.mass * 9.81)  # palm at 1.0 m
+    np.testing.assert_allclose(com[:2], midpoint, atol=1e-9)
     assert 0.85 < com[2] < 0.95
     margin = np.minimum(q[7:] - robot.joint_lower, robot.joint_upper - q[7:])
     assert margin.min() >= StandingSpec().joint_margin - 1e-12
@@ -67,7 +70,7 @@ def test_standing_contacts_in_mujoco(robot: RobotModel) -> None:
         assert abs(_geom_distance(sim.model, sim.data, sole, "floor")) <= 5e-4
     data = robot.pin_model.createData()
     np.testing.assert_allclose(
-        sim.com(), pin.centerOfMass(robot.pin_model, data, robot.standing_q), atol=1e-12
+        sim.com(), pin.centerOfMass(robot.pin_model, data, sim.state().q), atol=1e-12
     )
     if robot.scene != "wall":
         return
@@ -84,7 +87,9 @@ def test_reset_state_and_apply_clip(floor_robot: RobotModel) -> None:
     assert floor_robot.mj_model.dof_damping.max() == 0.0  # the robot's model is never modified
     np.testing.assert_array_equal(sim.model.dof_damping[6:], 3.0)
     state = sim.state()
-    np.testing.assert_allclose(state.q, floor_robot.standing_q, atol=1e-15)
+    preloaded = floor_robot.standing_q.copy()
+    preloaded[2] -= CONTACT_PRELOAD  # reset presses the soles in by the preload
+    np.testing.assert_allclose(state.q, preloaded, atol=1e-15)
     np.testing.assert_array_equal(state.v, 0.0)
     assert state.t == 0.0
     sim.apply(np.full(floor_robot.k, 1e4))

@@ -26,6 +26,12 @@
       <!-- robot: contype 2 / conaffinity 1; environment: contype 1 / conaffinity 2 -> robot-environment
            pairs collide, robot-robot pairs do not. Friction 0.5 (MuJoCo uses the larger of the pair). -->
       <geom contype="2" conaffinity="1" density="0" condim="3" friction="0.5 0.005 0.0001" solref="0.002 1" group="2" rgba="0.9 0.5 0.1 1"/>
+      <!-- Palm plates use condim 4 with torsional friction 0.1 m: the controller's yaw row for the hand
+           (|m_z| <= mu |f_z|, mu = 0.05) lets the QP load the palm with up to 0.05 |f_z| N·m of torsion, and
+           the real contact must hold more than the controller assumes (as its sliding friction 0.5 does
+           against the assumed 0.05). With condim 3 a 3 x 3 cm plate holds only ~0.01 |f_z| N·m (corner
+           friction), creeps about the wall normal and lets the arm's redundant DoF drift (measured: 0.24 rad
+           in 2 s of paper-1); at exactly 0.05 it creeps whenever the QP uses the full yaw bound. -->
     </default>
   </default>
   <worldbody>
@@ -154,7 +160,7 @@
                           <body name="LHand">
                             <inertial mass="1.4" pos="0.0021 0.0043 -0.0608" fullinertia="0.004634 0.005222 0.001396 0 0 0"/>
                             <geom class="visual" type="box" pos="0 0 -0.1" size="0.045 0.02 0.06"/>
-                            <geom name="lpalm_plate" class="contact" type="box" pos="0 -0.025 -0.14" size="0.015 0.005 0.015"/>
+                            <geom name="lpalm_plate" class="contact" condim="4" friction="0.5 0.1 0.0001" type="box" pos="0 -0.025 -0.14" size="0.015 0.005 0.015"/>
                             <site name="lhand" pos="0 -0.025 -0.14"/>
                             <site name="lpalm" pos="0 -0.03 -0.14" xyaxes="1 0 0 0 0 -1"/>
                           </body>
@@ -201,7 +207,7 @@
                           <body name="RHand">
                             <inertial mass="1.4" pos="0.0021 -0.0043 -0.0608" fullinertia="0.004634 0.005222 0.001396 0 0 0"/>
                             <geom class="visual" type="box" pos="0 0 -0.1" size="0.045 0.02 0.06"/>
-                            <geom name="rpalm_plate" class="contact" type="box" pos="0 0.025 -0.14" size="0.015 0.005 0.015"/>
+                            <geom name="rpalm_plate" class="contact" condim="4" friction="0.5 0.1 0.0001" type="box" pos="0 0.025 -0.14" size="0.015 0.005 0.015"/>
                             <site name="rhand" pos="0 0.025 -0.14"/>
                             <site name="rpalm" pos="0 0.03 -0.14" xyaxes="1 0 0 0 0 1"/>
                           </body>

@@ -1,0 +1,232 @@
+"""The RT thread at 1 kHz and its non-RT side (paper Fig. 1–2): :class:`ControlLoop`.
+
+RT thread, every tick: drain commands → read the sim state → post it to the non-RT side → take the
+newest snapshot (never waits) → targets → ``WholeBodyController.step`` → apply Γ → ``Sim.step`` → hook →
+record timing. The non-RT side (``nonrt.py``: a worker process by default, or a thread) loops on the newest
+state and publishes snapshots. Modes: paced at wall-clock 1 kHz with re-sync (``paced=True``, the
+interactive controller) or as fast as possible (``paced=False``); :func:`run_async` is the async twin of
+the lock-step ``headless.run``. Extension points (commands, per-tick hook): ``loop_options.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import queue
+import sys
+import threading
+import time
+
+from controller.dynamics import DynamicsSnapshot
+from controller.errors import WbcError
+from controller.loop_options import Command, LoopContext, LoopError, LoopOptions, TickHook, TickInfo
+from controller.nonrt import NonRtThread
+from controller.nonrt_process import NonRtProcess
+from controller.pacing import Pacer
+from controller.sim import Sim
+from controller.timing import LoopStatus, TickRing, window_status
+
+
+class ControlLoop:
+    """One run of sim + controller with its non-RT side; ``start`` once, ``stop`` always (or ``with``)."""
+
+    def __init__(self, options: LoopOptions, on_tick: TickHook | None = None) -> None:
+        """Build the controller and the sim (nothing runs yet).
+
+        Args:
+            options: What to run and how.
+            on_tick: Called on the RT thread at the end of every tick (see ``loop_options.py``).
+        """
+        options.validate()
+        self.options = options
+        self.assembly = options.source.build()
+        spec, robot = self.assembly.spec, self.assembly.robot
+        self.sim = Sim(robot, joint_damping=spec.sim.joint_damping)
+        self.dt = float(robot.mj_model.opt.timestep)  # [s] one tick
+        self.period_ns = round(self.dt * 1e9)
+        self.on_tick = on_tick
+        #: Commands to apply at the next tick boundary (any thread may put; the RT thread drains).
+        self.commands: queue.SimpleQueue[Command] = queue.SimpleQueue()
+        self.ring = TickRing(options.ring_ticks)
+        self._status: LoopStatus | None = None  # replaced (never mutated) by the RT thread
+        self._stop = threading.Event()
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._nonrt: NonRtThread | NonRtProcess | None = None
+        self._failure: BaseException | None = None
+        self._saved_interval: float | None = None
+        self.context = LoopContext(self.assembly, self.sim, self._stop.set)
+        self._rejected = 0
+        self._last_rejection = ""
+
+    # ---- lifecycle ------------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Reset the sim, hold the targets, start the non-RT side, then the RT thread ``wbc-rt``."""
+        if self._thread is not None or self._done.is_set():
+            raise LoopError("a ControlLoop runs once: build a new one to run again")
+        ctl, sim = self.assembly.controller, self.sim
+        sim.reset()
+        state = sim.state()
+        self.assembly.targets.hold(ctl.hold_targets(state.q, state.v))
+        first = ctl.snapshot(state.q, 0)
+        o = self.options
+        if o.nonrt == "thread":
+            self._nonrt = NonRtThread(ctl.snapshot, first, o.nonrt_delay_s, o.nonrt_nice)
+            if o.switch_interval_s is not None:
+                self._saved_interval = sys.getswitchinterval()
+                sys.setswitchinterval(o.switch_interval_s)
+        else:
+            self._nonrt = NonRtProcess(o.source, first, o.nonrt_delay_s, o.nonrt_nice)
+        try:
+            self._nonrt.start()
+        except BaseException:
+            self.stop()
+            raise
+        self._thread = threading.Thread(target=self._run, args=(first,), name="wbc-rt", daemon=True)
+        self._thread.start()
+        if o.rt_priority is not None or o.rt_nice:
+            self._prioritise(o.rt_priority, o.rt_nice)
+
+    def _prioritise(self, priority: int | None, nice: int) -> None:
+        """Give the RT thread SCHED_FIFO ``priority`` and/or ``nice`` (Linux per-thread)."""
+        assert self._thread is not None and self._thread.native_id is not None
+        tid = self._thread.native_id
+        try:
+            if priority is not None:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            if nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except (AttributeError, OSError) as exc:
+            self.stop()
+            raise LoopError(
+                f"cannot raise the RT thread's priority (SCHED_FIFO {priority}, nice {nice}): {exc}; "
+                "run without rt_priority/rt_nice or grant CAP_SYS_NICE"
+            ) from None
+
+    def stop(self) -> None:
+        """Stop the RT thread and the non-RT side and wait for both (idempotent; never raises)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10.0)
+        if self._nonrt is not None:
+            self._nonrt.stop()
+        if self._saved_interval is not None:
+            sys.setswitchinterval(self._saved_interval)
+            self._saved_interval = None
+        self._done.set()
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Wait until the RT thread has finished (duration reached or stopped); True if it has.
+
+        Raises:
+            LoopError: If the RT thread or the non-RT side failed.
+        """
+        thread = self._thread
+        if thread is not None:
+            thread.join(timeout_s)
+            finished = not thread.is_alive()
+        else:
+            finished = self._done.is_set()
+        if self._failure is not None:
+            raise LoopError(f"the loop failed: {self._failure}") from self._failure
+        return finished
+
+    def __enter__(self) -> ControlLoop:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def status(self) -> LoopStatus | None:
+        """The newest status (one per ``status_every`` ticks, and a final one); None before the first."""
+        return self._status
+
+    # ---- the RT thread ----------------------------------------------------------------------------------
+    def _drain(self) -> None:
+        while True:
+            try:
+                command = self.commands.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                command(self.context)
+            except WbcError as exc:
+                self._rejected += 1
+                self._last_rejection = str(exc)
+
+    def _run(self, first: DynamicsSnapshot) -> None:
+        o, ctx, ring, sim = self.options, self.context, self.ring, self.sim
+        ctl, gen, nonrt, hook = self.assembly.controller, self.assembly.targets, self._nonrt, self.on_tick
+        assert nonrt is not None
+        period, window = self.period_ns, o.status_every
+        n_max = math.inf if o.duration_s is None else round(o.duration_s / self.dt)
+        pacer = Pacer(period, round(o.resync_s * 1e9), round(o.spin_s * 1e9)) if o.paced else None
+        clock, stop, commands = time.perf_counter_ns, self._stop, self.commands
+        adopt_ns = math.inf if o.adopt_lateness_s is None else o.adopt_lateness_s * 1e9
+        max_age = o.adopt_max_age
+        snap = previous = first
+        tick, late_total, qp_failures = 0, 0, 0
+        origin = clock()
+        if pacer is not None:
+            pacer.start()
+            origin = pacer.origin_ns
+        window_start = origin
+        try:
+            while tick < n_max and not stop.is_set():
+                due = pacer.wait() if pacer is not None else clock()
+                start = clock()
+                if not commands.empty():
+                    self._drain()
+                state = sim.state()
+                nonrt.post_state(tick, state.q)
+                if start - due <= adopt_ns or tick - snap.tick >= max_age:
+                    snap = nonrt.latest()
+                targets = gen.at(state.t)
+                out = ctl.step(state.q, state.v, targets, snap)
+                sim.apply(out.torque)
+                sim.step()
+                nonrt_ms = snap.compute_ns * 1e-6 if snap is not previous else math.nan
+                previous = snap
+                if hook is not None:
+                    age = tick - snap.tick
+                    hook(ctx, TickInfo(tick, state, targets, out, due - origin, start - due, age, nonrt_ms))
+                end = clock()
+                late = end - due > period
+                ring.record(
+                    due - origin, start - due, end - start, out.rt_ns, nonrt_ms * 1e6, tick - snap.tick,
+                    out.qp_iterations, out.qp_ok, late,
+                )  # fmt: skip
+                late_total += late
+                qp_failures += not out.qp_ok
+                tick += 1
+                ctx.tick = tick
+                if tick % window == 0:
+                    now = clock()
+                    span = now - window_start
+                    self._publish_status(window, origin, now, span, late_total, pacer, qp_failures)
+                    window_start = now
+                    nonrt.check()
+        except BaseException as exc:  # surfaced by wait(); the loop must not die silently
+            self._failure = exc
+        finally:
+            count = tick % window or window
+            now = clock()
+            self._publish_status(count, origin, now, now - window_start, late_total, pacer, qp_failures)
+
+    def _publish_status(
+        self, window: int, origin: int, now: int, window_ns: int, late: int, pacer: Pacer | None, qp_fail: int
+    ) -> None:
+        self._status = window_status(
+            self.ring,
+            window,
+            sim_time_s=self.ring.count * self.dt,
+            wall_time_s=(now - origin) * 1e-9,
+            window_wall_s=window_ns * 1e-9,
+            late_total=late,
+            resyncs=pacer.resyncs if pacer is not None else 0,
+            qp_failures=qp_fail,
+            rejected_commands=self._rejected,
+            last_rejection=self._last_rejection,
+        )

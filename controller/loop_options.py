@@ -1,0 +1,153 @@
+"""The vocabulary of the real-time loop: its options, what a tick reports, and the hooks' context.
+
+Extension points for a transport layer (the Zenoh bus) that must not touch the loop's internals:
+
+- **commands** — put any ``Command`` (a callable taking the :class:`LoopContext`) on
+  ``ControlLoop.commands`` (a :class:`queue.SimpleQueue`) from any thread; the RT thread drains the queue
+  at the start of each tick, before it reads the state. A command that raises :class:`WbcError` is
+  rejected (counted, its message in the status); the tick goes on.
+- **per-tick hook** — ``ControlLoop(on_tick=hook)``: ``hook(context, info)`` runs on the RT thread at the
+  end of every tick with an immutable :class:`TickInfo` (state, targets, controller output, timing). It
+  counts in the tick's time, so it should only copy/encode and hand over (e.g. ``tobytes()`` + publish).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from controller.assembly import Assembly
+from controller.errors import WbcError
+from controller.sim import Sim, SimState
+from controller.source import AssemblySource
+from controller.tasks import TaskTarget
+from controller.wbc import StepOutput
+
+#: Carriers of the non-RT side: a worker process over shared memory, or a thread of this process.
+NONRT_KINDS: tuple[str, ...] = ("process", "thread")
+
+
+class LoopError(WbcError):
+    """Invalid loop options, misuse (start twice), or a failure of the RT or non-RT side."""
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """How to run the two-sided loop (validated by :meth:`validate`).
+
+    Attributes:
+        source: The controller to build (scenario, weights, method, decomposition).
+        nonrt: Non-RT carrier, one of :data:`NONRT_KINDS`.
+        paced: True: one tick per sim timestep of wall time (1 kHz); False: as fast as possible.
+        duration_s: Stop after this much simulated time [s]; None runs until :meth:`stop`.
+        switch_interval_s: With ``nonrt="thread"``: ``sys.setswitchinterval`` during the run [s]
+            (None keeps the interpreter's, 5 ms by default).
+        resync_s: Paced: re-sync when behind schedule by more than this [s].
+        spin_s: Paced: busy-wait this long before each due time instead of sleeping [s].
+        nonrt_delay_s: Extra sleep after each snapshot computation [s], to emulate a slower non-RT side.
+        rt_priority: SCHED_FIFO priority of the RT thread (1–99; Linux, needs CAP_SYS_NICE); None keeps
+            the normal time-sharing policy.
+        rt_nice: Nice value of the RT thread (−20…0; below 0 needs CAP_SYS_NICE): a time-sharing
+            alternative to ``rt_priority`` that the kernel's RT throttling does not stall.
+        nonrt_nice: Nice value added to the non-RT thread or process (0–19): lets the RT thread win a
+            contended core.
+        adopt_lateness_s: Take a newer snapshot only on ticks that start at most this late [s]: a new
+            snapshot costs the QP a full matrix update (~0.2 ms here), so a tick that is already behind
+            keeps the current one and catches up. None: always take the newest.
+        adopt_max_age: ... unless the snapshot in use is this old [ticks]: then take the newest anyway.
+        status_every: Ticks per status window (the status line, rate and percentiles) [ticks].
+        ring_ticks: Ticks of timing kept in the ring buffer [ticks].
+    """
+
+    source: AssemblySource = field(default_factory=AssemblySource)
+    nonrt: str = "process"
+    paced: bool = True
+    duration_s: float | None = None
+    switch_interval_s: float | None = None
+    resync_s: float = 0.1
+    spin_s: float = 0.0
+    nonrt_delay_s: float = 0.0
+    rt_priority: int | None = None
+    rt_nice: int = 0
+    nonrt_nice: int = 0
+    adopt_lateness_s: float | None = 2e-4
+    adopt_max_age: int = 10
+    status_every: int = 1000
+    ring_ticks: int = 1 << 17
+
+    def validate(self) -> None:
+        """Raise :class:`LoopError` naming the first invalid option and what is allowed."""
+        if self.nonrt not in NONRT_KINDS:
+            raise LoopError(f"unknown non-RT kind {self.nonrt!r}; kinds are: {', '.join(NONRT_KINDS)}")
+        if self.duration_s is not None and not (self.duration_s > 0 and math.isfinite(self.duration_s)):
+            raise LoopError(f"duration must be a positive number of seconds or None, got {self.duration_s}")
+        if self.switch_interval_s is not None and not self.switch_interval_s > 0:
+            raise LoopError(f"switch interval must be > 0 s or None, got {self.switch_interval_s}")
+        if self.switch_interval_s is not None and self.nonrt != "thread":
+            raise LoopError("a switch interval only applies to nonrt='thread' (the process route has no GIL")
+        for name in ("resync_s", "spin_s", "nonrt_delay_s"):
+            value = getattr(self, name)
+            if not (value >= 0 and math.isfinite(value)):
+                raise LoopError(f"{name} must be a finite number ≥ 0 s, got {value}")
+        if self.rt_priority is not None and not 1 <= self.rt_priority <= 99:
+            raise LoopError(f"rt_priority must be 1–99 (SCHED_FIFO) or None, got {self.rt_priority}")
+        if not -20 <= self.rt_nice <= 0:
+            raise LoopError(f"rt_nice must be −20…0, got {self.rt_nice}")
+        if self.adopt_lateness_s is not None and not self.adopt_lateness_s >= 0:
+            raise LoopError(f"adopt_lateness_s must be ≥ 0 s or None, got {self.adopt_lateness_s}")
+        if self.adopt_max_age < 1:
+            raise LoopError(f"adopt_max_age must be ≥ 1 tick, got {self.adopt_max_age}")
+        if not 0 <= self.nonrt_nice <= 19:
+            raise LoopError(f"nonrt_nice must be 0–19, got {self.nonrt_nice}")
+        if self.status_every < 1 or self.ring_ticks < self.status_every:
+            raise LoopError(
+                "need status_every ≥ 1 and ring_ticks ≥ status_every, "
+                f"got {self.status_every} and {self.ring_ticks}"
+            )
+
+
+class TickInfo(NamedTuple):
+    """What one tick did, handed to the per-tick hook (immutable).
+
+    Attributes:
+        tick: Tick index k (0 at start).
+        state: The state the controller saw (before the sim step).
+        targets: The task targets of this tick.
+        output: The controller's output (torque, QP status, predicted wrenches, ``rt_ns``...).
+        scheduled_ns: Due time s_k relative to the loop start [ns].
+        lateness_ns: Start − s_k [ns].
+        age_ticks: k − tick of the snapshot used [ticks].
+        nonrt_ms: Compute time of the snapshot if it was used for the first time on this tick [ms], else NaN.
+    """
+
+    tick: int
+    state: SimState
+    targets: list[TaskTarget]
+    output: StepOutput
+    scheduled_ns: int
+    lateness_ns: int
+    age_ticks: int
+    nonrt_ms: float
+
+
+class LoopContext:
+    """What commands and hooks may use, on the RT thread only: the assembly, the sim, a stop request."""
+
+    def __init__(self, assembly: Assembly, sim: Sim, request_stop: Callable[[], None]) -> None:
+        """Args:
+        assembly: The controller, its tasks, contacts and target generator.
+        sim: The simulation being driven.
+        request_stop: Ends the loop after the current tick.
+        """
+        self.assembly = assembly
+        self.sim = sim
+        self.controller = assembly.controller
+        self.targets = assembly.targets
+        self.request_stop = request_stop
+        self.tick = 0  # ticks run so far (updated by the RT thread)
+
+
+Command = Callable[[LoopContext], None]
+TickHook = Callable[[LoopContext, TickInfo], None]

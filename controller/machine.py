@@ -1,0 +1,101 @@
+"""The machine a measurement ran on, and how busy it was (benchmarks quote this beside their numbers)."""
+
+from __future__ import annotations
+
+import os
+import platform
+import resource
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _numpy_blas() -> str:
+    try:
+        from threadpoolctl import threadpool_info  # type: ignore[import-not-found]
+
+        libs = [
+            f"{i.get('internal_api')} {i.get('version')} ({i.get('num_threads')} threads)"
+            for i in threadpool_info()
+        ]
+        if libs:
+            return "; ".join(libs)
+    except ImportError:
+        pass
+    config: Any = np.show_config(mode="dicts")  # type: ignore[no-untyped-call]
+    blas = config.get("Build Dependencies", {}).get("blas", {})
+    threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    return f"{blas.get('name', '?')} {blas.get('version', '?')} (OPENBLAS_NUM_THREADS={threads})"
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, core count, Python version, numpy's BLAS, and the 1-minute load average."""
+    return {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy_blas": _numpy_blas(),
+        "load_avg_1min": os.getloadavg()[0],
+    }
+
+
+def _jiffies() -> tuple[int, int, int]:
+    """(busy, steal, total) CPU jiffies of the whole machine since boot (busy excludes steal)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:8]]
+    idle = fields[3] + fields[4]
+    steal = fields[7] if len(fields) > 7 else 0
+    return sum(fields) - idle - steal, steal, sum(fields)
+
+
+@dataclass
+class LoadMeter:
+    """How busy the machine was during a measurement, and how much of that was this process tree.
+
+    ``start()`` before, ``stop()`` after; ``foreign_cores`` is the average number of cores used by
+    *other* processes meanwhile (the noise the measurement competed with) and ``steal_cores`` the
+    CPU time the hypervisor gave to other guests.
+    """
+
+    busy_cores: float = float("nan")
+    own_cores: float = float("nan")
+    steal_cores: float = float("nan")
+
+    def start(self) -> None:
+        """Take the first sample."""
+        self._jiffies = _jiffies()
+        self._own = self._own_seconds()
+        self._wall = os.times().elapsed
+
+    def stop(self) -> None:
+        """Take the second sample and compute the averages."""
+        busy0, steal0, total0 = self._jiffies
+        busy1, steal1, total1 = _jiffies()
+        cores = os.cpu_count() or 1
+        wall = os.times().elapsed - self._wall
+        if total1 > total0 and wall > 0:
+            self.busy_cores = cores * (busy1 - busy0) / (total1 - total0)
+            self.steal_cores = cores * (steal1 - steal0) / (total1 - total0)
+            self.own_cores = (self._own_seconds() - self._own) / wall
+
+    @property
+    def foreign_cores(self) -> float:
+        """Average cores used by other processes [cores]."""
+        return max(0.0, self.busy_cores - self.own_cores)
+
+    @staticmethod
+    def _own_seconds() -> float:
+        own = resource.getrusage(resource.RUSAGE_SELF)
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime

@@ -1,0 +1,80 @@
+"""Wall-clock pacing of the RT loop: one tick per period, re-sync instead of bursting.
+
+Tick k is due at s_k = t₀ + k·Δt. :meth:`Pacer.wait` sleeps until the next due time (``time.sleep``
+until ``spin`` before it, then a short busy-wait for sub-100 µs accuracy). A tick that is behind its
+schedule by less than ``resync`` starts at once, so the loop catches up on a short hiccup; behind by
+more, the schedule jumps to *now* (t₀ moves, the missed slots are dropped and counted), so the loop
+never runs a long burst of back-to-back ticks after a stall (design.md §6).
+
+The clock and the sleep are injectable for tests.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from controller.errors import WbcError
+
+
+class PacingError(WbcError):
+    """Invalid pacing parameters."""
+
+
+class Pacer:
+    """Schedules ticks at a fixed period on a monotonic nanosecond clock."""
+
+    def __init__(
+        self,
+        period_ns: int,
+        resync_ns: int = 100_000_000,
+        spin_ns: int = 0,
+        clock: Callable[[], int] = time.perf_counter_ns,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        """Args:
+        period_ns: Δt [ns], > 0.
+        resync_ns: Lag beyond which the schedule re-syncs to now [ns], ≥ period_ns.
+        spin_ns: Busy-wait this long before a due time instead of sleeping [ns], ≥ 0. Sleeping alone
+            overshoots by ~0.1 ms on Linux; spinning holds the GIL, so keep it 0 when another Python
+            thread of this process must run meanwhile.
+        clock: Monotonic clock [ns].
+        sleep: Sleep function [s].
+        """
+        if period_ns <= 0:
+            raise PacingError(f"period must be > 0 ns, got {period_ns}")
+        if resync_ns < period_ns:
+            raise PacingError(f"re-sync threshold must be ≥ the period ({period_ns} ns), got {resync_ns}")
+        if spin_ns < 0:
+            raise PacingError(f"spin must be ≥ 0 ns, got {spin_ns}")
+        self.period_ns = period_ns
+        self.resync_ns = resync_ns
+        self.spin_ns = spin_ns
+        self._clock = clock
+        self._sleep = sleep
+        self._next = 0
+        self.origin_ns = 0  # clock value of the first due time
+        self.resyncs = 0  # times the schedule jumped ahead
+        self.skipped = 0  # tick slots dropped by re-syncs
+
+    def start(self) -> None:
+        """The first tick is due now."""
+        self._next = self.origin_ns = self._clock()
+
+    def wait(self) -> int:
+        """Block until the next tick is due; return its due time s_k [ns] (clock units)."""
+        due = self._next
+        now = self._clock()
+        lag = now - due
+        if lag > self.resync_ns:
+            self.resyncs += 1
+            self.skipped += lag // self.period_ns
+            due = now
+        elif lag < 0:
+            remaining = -lag - self.spin_ns
+            if remaining > 0:
+                self._sleep(remaining * 1e-9)
+            while self._clock() < due:
+                pass
+        self._next = due + self.period_ns
+        return due

@@ -1,0 +1,120 @@
+"""Which non-RT carrier keeps the RT thread on time? Late ticks per strategy, measured side by side.
+
+``python -m controller.strategy_study [--seconds S] [--rounds R] [--out FILE.json]`` runs the paced 1 kHz
+loop on a scenario once per strategy per round, strategies interleaved within each round so that the
+machine's background load hits them alike, and prints one table (medians over rounds of each figure).
+The evidence is quoted in docs/performance.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.control_loop import ControlLoop
+from controller.loop_options import LoopOptions
+from controller.machine import LoadMeter, machine_info
+from controller.source import AssemblySource
+from controller.timing import percentile
+
+#: name → LoopOptions fields. Unless "always newest", a tick that starts > 0.2 ms late keeps its snapshot.
+STRATEGIES: dict[str, dict[str, Any]] = {
+    "thread, switch 5 ms (default)": {"nonrt": "thread"},
+    "thread, switch 1 ms": {"nonrt": "thread", "switch_interval_s": 1e-3},
+    "thread, switch 0.2 ms": {"nonrt": "thread", "switch_interval_s": 2e-4},
+    "thread, switch 0.05 ms": {"nonrt": "thread", "switch_interval_s": 5e-5},
+    "thread 0.2 ms, RT nice -20": {"nonrt": "thread", "switch_interval_s": 2e-4, "rt_nice": -20},
+    "thread 0.2 ms, RT SCHED_FIFO": {"nonrt": "thread", "switch_interval_s": 2e-4, "rt_priority": 50},
+    "process, always newest": {"nonrt": "process", "adopt_lateness_s": None},
+    "process": {"nonrt": "process"},
+    "process, RT nice -20, always newest": {"nonrt": "process", "rt_nice": -20, "adopt_lateness_s": None},
+    "process, RT nice -20": {"nonrt": "process", "rt_nice": -20},
+    "process, RT SCHED_FIFO": {"nonrt": "process", "rt_priority": 50},
+}
+
+
+def measure(source: AssemblySource, seconds: float, **fields: Any) -> dict[str, float]:
+    """One paced run; figures over every tick after the first 0.5 s (warm-up)."""
+    options = LoopOptions(source=source, paced=True, duration_s=seconds, **fields)
+    meter = LoadMeter()
+    with ControlLoop(options) as loop:
+        meter.start()
+        loop.wait()
+        meter.stop()
+        status = loop.status
+    assert status is not None
+    arrays = loop.ring.arrays()
+    skip = round(0.5 / loop.dt)
+    a = {k: v[skip:] for k, v in arrays.items()}
+    return {
+        "ticks": float(a["late"].size),
+        "late_fraction": float(np.mean(a["late"])),
+        "rt_p50_ms": percentile(a["rt_ns"], 50) * 1e-6,
+        "rt_p99_ms": percentile(a["rt_ns"], 99) * 1e-6,
+        "tick_p50_ms": percentile(a["tick_ns"], 50) * 1e-6,
+        "tick_p99_ms": percentile(a["tick_ns"], 99) * 1e-6,
+        "lateness_p99_ms": percentile(a["lateness_ns"], 99) * 1e-6,
+        "age_p50": percentile(a["age_ticks"], 50),
+        "age_p99": percentile(a["age_ticks"], 99),
+        "nonrt_p50_ms": percentile(a["nonrt_ns"], 50) * 1e-6,
+        "resyncs": float(status.resyncs),
+        "real_time_factor": status.real_time_factor,
+        "foreign_cores": meter.foreign_cores,
+        "steal_cores": meter.steal_cores,
+    }
+
+
+def study(scenario: str, seconds: float, rounds: int, names: list[str]) -> dict[str, Any]:
+    """Run every strategy ``rounds`` times, interleaved; medians over rounds per figure."""
+    source = AssemblySource(scenario)
+    runs: dict[str, list[dict[str, float]]] = {name: [] for name in names}
+    for r in range(rounds):
+        for name in names:
+            result = measure(source, seconds, **STRATEGIES[name])
+            runs[name].append(result)
+            late = 100 * result["late_fraction"]
+            sys.stderr.write(f"round {r + 1}/{rounds}  {name:32s} late {late:6.2f} %\n")
+    medians = {name: {k: float(np.median([x[k] for x in rs])) for k in rs[0]} for name, rs in runs.items()}
+    return {"machine": machine_info(), "scenario": scenario, "seconds": seconds, "rounds": rounds,
+            "median": medians, "runs": runs}  # fmt: skip
+
+
+def table(result: dict[str, Any]) -> str:
+    """The medians as a Markdown table."""
+    head = (
+        "| strategy | late % | tick p50 / p99 ms | RT p50 / p99 ms | age p50 / p99 | non-RT p50 ms | RTF "
+        "| foreign cores |"
+    )
+    rows = [head, "|" + "---|" * 8]
+    for name, m in result["median"].items():
+        rows.append(
+            f"| {name} | {100 * m['late_fraction']:.2f} | {m['tick_p50_ms']:.2f} / {m['tick_p99_ms']:.2f} | "
+            f"{m['rt_p50_ms']:.2f} / {m['rt_p99_ms']:.2f} | {m['age_p50']:.0f} / {m['age_p99']:.0f} | "
+            f"{m['nonrt_p50_ms']:.2f} | {m['real_time_factor']:.3f} | {m['foreign_cores']:.2f} |"
+        )
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: see the module docstring."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default="paper-1")
+    p.add_argument("--seconds", type=float, default=15.0, help="paced run per strategy [s]")
+    p.add_argument("--rounds", type=int, default=2)
+    p.add_argument("--only", nargs="*", choices=list(STRATEGIES), help="subset of strategies")
+    p.add_argument("--out", type=Path, help="write the full result as JSON")
+    args = p.parse_args(argv)
+    result = study(args.scenario, args.seconds, args.rounds, args.only or list(STRATEGIES))
+    print(table(result))
+    if args.out is not None:
+        args.out.write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

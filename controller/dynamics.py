@@ -120,9 +120,8 @@ def compute_snapshot(
     start = time.perf_counter_ns()
     if resolution not in RESOLUTIONS:
         raise WbcError(f"unknown resolution {resolution!r}; allowed: {', '.join(RESOLUTIONS)}")
-    a = kin.update_dynamics(q)
-    nv = a.shape[0]
-    a_inv = _spd_inverse_strict(a, "the joint-space inertia A")
+    a_inv = kin.update_dynamics(q)  # A⁻¹ (n × n), by Pinocchio's O(n) algorithm
+    nv = a_inv.shape[0]
 
     # ---- contact space (eq. 2, 8) ----
     if contacts:

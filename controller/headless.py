@@ -68,7 +68,7 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     rec = Recorder(n, asm.tasks, robot.k, 6 * len(asm.contacts))
     state = sim.state()
     asm.targets.hold(ctl.hold_targets(state.q, state.v))
-    com0 = sim.com()[2]
+    com0 = ctl.kin_rt.com()[2]
     com_index = next((i for i, t in enumerate(asm.tasks) if t.kind in ("com", "com_orientation")), None)
     fell = False
     snap = None
@@ -86,7 +86,7 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
         sim.step()
         wrenches = sim.contact_wrenches(frames)
         meas = np.concatenate([wrenches[f] for f in frames]) if frames else np.zeros(0)
-        com = sim.com()
+        com = ctl.kin_rt.com()  # at the state this tick controlled, like the task errors
         com_target = targets[com_index].values[0] if com_index is not None else None
         rec.record(state.t, out, meas, com, com_target, nonrt_ms, tick - snap.tick)
         if not np.isfinite(com).all() or com[2] < com0 - FALL_DROP_M:
@@ -110,6 +110,8 @@ def make_summary(
     spec, robot = asm.spec, asm.robot
     t = arrays["t"]
     window = (spec.window[0], min(spec.window[1], duration))
+    if window[0] >= window[1]:  # a run shorter than the scenario's window: use all of it
+        window = (0.0, duration)
     return {
         "scenario": spec.name,
         "weights": asm.weights.name,

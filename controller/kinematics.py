@@ -4,7 +4,7 @@ Two levels are computed on demand:
 
 * :meth:`Kinematics.update_motion` (RT thread, every tick): frame placements, velocities and the drift
   accelerations at q̈ = 0 (J̇ q̇), the CoM with its velocity and drift, and h = b + g (eq. 1).
-* :meth:`Kinematics.update_dynamics` (non-RT thread): the joint-space inertia A, all joint Jacobians and the
+* :meth:`Kinematics.update_dynamics` (non-RT thread): the inverse joint-space inertia A⁻¹, all joint Jacobians and the
   CoM Jacobian, from which task and contact Jacobians are read.
 
 Frames: task Jacobians are LOCAL_WORLD_ALIGNED (linear rows = world velocity of the frame origin, angular
@@ -35,11 +35,13 @@ class Kinematics:
         self.v: Array = np.zeros(model.nv)
         self.h: Array = np.zeros(model.nv)  # b + g [N, N·m] (n,)
         self._a0 = np.zeros(model.nv)
+        self._motion_cache: dict[int, tuple[Array, Array]] = {}
 
     # ---- RT level -------------------------------------------------------------------------------
     def update_motion(self, q: Array, v: Array) -> None:
         """Compute h = b + g, placements, velocities and drift accelerations (q̈ = 0) at (q, v)."""
         self.q, self.v = q, v
+        self._motion_cache.clear()
         model, data = self.model, self.data
         self.h = pin.nonLinearEffects(model, data, q, v).copy()
         # RNEA leaves data.a biased by gravity: recompute the kinematics with q̈ = 0 afterwards.
@@ -64,11 +66,24 @@ class Kinematics:
 
     def frame_velocity(self, frame_id: int) -> Array:
         """[linear; angular] velocity of the frame origin in world-aligned axes [m/s, rad/s] (6,)."""
-        return pin.getFrameVelocity(self.model, self.data, frame_id, LWA).vector
+        return self._frame_motion(frame_id)[0]
 
     def frame_drift(self, frame_id: int) -> Array:
         """Classical acceleration at q̈ = 0 in world-aligned axes: J̇ q̇ of the LWA Jacobian (6,)."""
-        return pin.getFrameClassicalAcceleration(self.model, self.data, frame_id, LWA).vector
+        return self._frame_motion(frame_id)[1]
+
+    def _frame_motion(self, frame_id: int) -> tuple[Array, Array]:
+        """Velocity and drift of a frame, computed once per tick (a position and an orientation task on
+        the same frame share them)."""
+        cached = self._motion_cache.get(frame_id)
+        if cached is None:
+            model, data = self.model, self.data
+            cached = (
+                pin.getFrameVelocity(model, data, frame_id, LWA).vector,
+                pin.getFrameClassicalAcceleration(model, data, frame_id, LWA).vector,
+            )
+            self._motion_cache[frame_id] = cached
+        return cached
 
     def contact_drift(self, frame_id: int) -> Array:
         """Spatial acceleration at q̈ = 0 in the contact frame: J̇_c q̇ of the LOCAL Jacobian (6,)."""
@@ -76,14 +91,18 @@ class Kinematics:
 
     # ---- non-RT level ---------------------------------------------------------------------------
     def update_dynamics(self, q: Array) -> Array:
-        """Compute the joint Jacobians, CoM Jacobian and the inertia A (n × n, returned) at q."""
+        """Compute the joint Jacobians, CoM Jacobian and the inverse inertia A⁻¹ (n × n, returned) at q.
+
+        A⁻¹ comes from Pinocchio's ``computeMinverse`` (an ABA-like O(n) recursion, 18 µs here), not from
+        factoring A (45 µs with LAPACK's Cholesky on the 34 × 34 matrix); Pinocchio fills its upper triangle.
+        """
         model, data = self.model, self.data
-        a = pin.crba(model, data, q)
-        a = np.triu(a) + np.triu(a, 1).T
+        a_inv = pin.computeMinverse(model, data, q)
+        a_inv = np.triu(a_inv) + np.triu(a_inv, 1).T
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         pin.jacobianCenterOfMass(model, data, False)
-        return a
+        return a_inv
 
     def com_jacobian(self) -> Array:
         """CoM Jacobian (3 × n) after :meth:`update_dynamics`."""

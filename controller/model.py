@@ -284,6 +284,10 @@ def _actuated_joints(mj: mujoco.MjModel) -> tuple[tuple[str, ...], np.ndarray]:
     return names, np.array(ctrl_range[:, 1], dtype=float)
 
 
+#: Forward position of the left palm on the wall [m] (see standing.WALL_ARM_POSTURE for why).
+WALL_PALM_X = 0.10
+
+
 def _standing_spec(mj: mujoco.MjModel) -> StandingSpec:
     """Standing targets read from the scene: the floor height and, if present, the wall for the left palm."""
     floor = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_GEOM, "floor")
@@ -297,7 +301,7 @@ def _standing_spec(mj: mujoco.MjModel) -> StandingSpec:
         ):
             raise ModelError("geom 'wall' must be an axis-aligned box whose surface faces -y")
         wall_y = float(mj.geom_pos[wall, 1] - mj.geom_size[wall, 1])
-    return StandingSpec(floor_z=floor_z, wall_y=wall_y)
+    return StandingSpec(floor_z=floor_z, wall_y=wall_y, palm_x=WALL_PALM_X if wall_y is not None else None)
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:

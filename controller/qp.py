@@ -162,6 +162,7 @@ class TaskOrientedQp:
             self._u[n0:] = self._limit_vals
             self._l[n0:] = -self._limit_vals
         self._g_wrench: Array | None = None
+        self._g_reference = np.zeros((self.n_var, start))
         # per-snapshot matrices
         self._t_rho = np.zeros((k, self.n_var))
         self._e = np.zeros((self.n_c, self.n_var))
@@ -202,6 +203,8 @@ class TaskOrientedQp:
                     lam_inv = np.linalg.pinv(lam)
                     hw[np.ix_(pos, pos)] = lam_inv.T @ hw[np.ix_(pos, pos)] @ lam_inv
         self._hw = hw
+        self._g_reference = np.zeros((self.n_var, self.n_task_rows))
+        self._g_reference[:n_a, self._amend] = -hw
         h = np.zeros((self.n_var, self.n_var))
         h[:n_a, :n_a] = hw
         hf = self.cost_scale * self._contact_weight
@@ -256,12 +259,11 @@ class TaskOrientedQp:
             u0[self._fixed] += reference[self._fixed]
         gamma0 = snap.t_tasks @ u0
         f0 = snap.jbar_c_t_s @ gamma0 - snap.jbar_c_t @ h + snap.lambda_c @ contact_drift
-        g, lower, upper = self._g, self._l, self._u
-        g[:n_a] = self._hw @ reference[self._amend]
-        g[:n_a] *= -1.0
-        g[n_a:] = 0.0
+        lower, upper = self._l, self._u
+        g = self._g_reference @ reference  # −H ẍ* on the amendable rows
         if self._g_wrench is not None:
             g += self._g_wrench @ f0
+        self._g = g
         upper[:n_cc] = self._dc - self._cc @ f0
         upper[n_cc : n_cc + k] = self.tau_hi - gamma0
         lower[n_cc : n_cc + k] = self.tau_lo - gamma0
@@ -279,8 +281,9 @@ class TaskOrientedQp:
         info = qp.results.info
         if info.status not in _SOLVED:
             # The preconditioner is only refreshed at init (updating it costs ~200 µs); when the active set
-            # changes a lot (a CoP reaching its bound) the stale one can stall the solver. Retry once on a fresh solver, cold, with
-            # a preconditioner computed for this very problem — measured: 5 iterations where 200 failed.
+            # changes a lot (a CoP reaching its bound) the stale one can stall the solver. Retry once on a
+            # fresh solver, cold, with a preconditioner computed for this very problem — measured: 5
+            # iterations where 200 failed.
             self.retries += 1
             qp = self._qp = _fresh_like(qp, self.n_var, self.n_eq, self.n_in)
             qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
@@ -288,7 +291,7 @@ class TaskOrientedQp:
             info = qp.results.info
         status = info.status
         x = qp.results.x
-        ok = status in _SOLVED and bool(np.isfinite(x).all())
+        ok = (status == _SOLVED[0] or status == _SOLVED[1]) and bool(np.isfinite(x).all())
         if ok:
             self._x_prev = x.copy()
         rho = self._x_prev

@@ -26,6 +26,9 @@ from controller.wbc import StepOutput
 Array = NDArray[np.float64]
 
 
+KINDS: tuple[str, ...] = ("pos", "ori", "joint")
+
+
 def row_kinds(task: Task) -> list[str]:
     """'pos', 'ori' or 'joint' for each selected row of a task."""
     kinds: list[str] = []
@@ -36,18 +39,21 @@ def row_kinds(task: Task) -> list[str]:
 
 
 class Recorder:
-    """Fixed-size buffers for ``n`` ticks."""
+    """Fixed-size buffers for ``n`` ticks; per-task signals are stored as (n, m) blocks, named on export."""
 
     def __init__(self, n: int, tasks: Sequence[Task], k: int, n_c: int) -> None:
         self.n = n
         self.count = 0
         self.tasks = tuple(tasks)
-        self._masks = []
+        m = len(self.tasks)
+        kinds = [np.array(row_kinds(t)) for t in self.tasks]
+        self._group = {
+            kind: np.concatenate([np.where(kk == kind, i, m) for i, kk in enumerate(kinds)]).astype(np.intp)
+            for kind in KINDS
+        }
+        self._has = {kind: [bool((kk == kind).any()) for kk in kinds] for kind in KINDS}
         bounds = np.cumsum([0] + [t.dim for t in self.tasks])
         self._slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
-        for t in self.tasks:
-            kinds = np.array(row_kinds(t))
-            self._masks.append({kind: kinds == kind for kind in ("pos", "ori", "joint")})
         nan = np.nan
         self.data: dict[str, Array] = {
             "t": np.full(n, nan),
@@ -62,12 +68,11 @@ class Recorder:
             "rt_ms": np.full(n, nan),
             "nonrt_ms": np.full(n, nan),
             "age_ticks": np.full(n, nan),
+            "err": np.full((n, int(bounds[-1])), nan),
+            "amend": np.full((n, m), nan),
         }
-        for t in self.tasks:
-            for kind in ("pos", "ori", "joint"):
-                self.data[f"err_{kind}/{t.name}"] = np.full(n, nan)
-            self.data[f"amend/{t.name}"] = np.full(n, nan)
-            self.data[f"err/{t.name}"] = np.full((n, t.dim), nan)
+        for kind in KINDS:
+            self.data[f"err_{kind}"] = np.full((n, m), nan)
 
     def record(
         self,
@@ -97,22 +102,42 @@ class Recorder:
         d["rt_ms"][i] = out.rt_ns * 1e-6
         d["nonrt_ms"][i] = nonrt_ms
         d["age_ticks"][i] = age_ticks
-        errors = out.errors
-        for task, s, amend, masks in zip(self.tasks, self._slices, out.amendment, self._masks, strict=True):
-            name = task.name
-            err = errors[s]
-            d[f"err/{name}"][i] = err
-            d[f"amend/{name}"][i] = amend
-            for kind, mask in masks.items():
-                if mask.any():
-                    d[f"err_{kind}/{name}"][i] = np.linalg.norm(err[mask])
+        d["err"][i] = out.errors
+        d["amend"][i] = out.amendment
+        m = len(self.tasks)
+        squared = out.errors * out.errors
+        for kind in KINDS:
+            d[f"err_{kind}"][i] = np.sqrt(np.bincount(self._group[kind], squared, m + 1)[:m])
         self.count = i + 1
 
     def arrays(self) -> Mapping[str, Array]:
-        """The recorded part of every signal."""
-        return {key: value[: self.count] for key, value in self.data.items()}
+        """The recorded part of every signal, per-task signals under ``<signal>/<task>``."""
+        c = self.count
+        out: dict[str, Array] = {}
+        for key in (
+            "t",
+            "com",
+            "com_target",
+            "torque",
+            "torque_raw",
+            "wrench_pred",
+            "wrench_meas",
+            "qp_ok",
+            "qp_iter",
+            "rt_ms",
+            "nonrt_ms",
+            "age_ticks",
+        ):
+            out[key] = self.data[key][:c]
+        for j, (task, s) in enumerate(zip(self.tasks, self._slices, strict=True)):
+            out[f"err/{task.name}"] = self.data["err"][:c, s]
+            out[f"amend/{task.name}"] = self.data["amend"][:c, j]
+            for kind in KINDS:
+                column = self.data[f"err_{kind}"][:c, j]
+                out[f"err_{kind}/{task.name}"] = column if self._has[kind][j] else np.full(c, np.nan)
+        return out
 
     def save(self, path: str) -> None:
-        """Write the time series as a compressed ``.npz`` (keys as in :meth:`arrays`)."""
+        """Write the time series as a compressed ``.npz`` (keys as in :meth:`arrays`, "/" written "__")."""
         arrays: dict[str, Array] = {k.replace("/", "__"): v for k, v in self.arrays().items()}
         np.savez_compressed(path, **arrays)  # type: ignore[arg-type]

@@ -30,16 +30,21 @@ HOME_POSTURE: Mapping[str, float] = {
     "Elbj": -1.919862,
     "Wrj1": -0.523599,
 }
-# Left arm with the palm flat on a wall beside the robot [rad]: upper arm a little back and out, elbow bent
-# about 100°, forearm forward, the forearm plate and last wrist joint turning the palm outwards.
+# Left arm with the palm flat on a wall beside the robot [rad]: upper arm a little back and well out, elbow
+# bent about 100°, forearm forward, the forearm plate and last wrist joint turning the palm outwards; the
+# right upper arm a little out. With the palm 0.35 m ahead of the ankles (model.py) every joint keeps
+# ≥ 0.22 rad from its limits while the CoM travels ±150 mm (scenario #2) with the palm held — with the
+# shoulders closer in, LShLat reached its limit at +140 mm, MuJoCo's limit pushed the palm off the wall and
+# the robot fell (the controller, like the paper's, has no joint-limit constraint).
 WALL_ARM_POSTURE: Mapping[str, float] = {
     "LShSag": 0.3,
-    "LShLat": 0.3,
+    "LShLat": 0.9,
     "LShYaw": 0.5,
     "LElbj": -1.7,
     "LForearmPlate": 1.5,
     "LWrj1": 0.0,
     "LWrj2": 1.5,
+    "RShLat": -0.3,
 }
 _SIGNED = ("ShLat",)  # mirrored joints: the right side takes the opposite sign
 
@@ -53,6 +58,8 @@ class StandingSpec:
         wall_y: y of a wall surface facing −y on the robot's left [m]; None for no wall contact.
         palm_height: Height of the left palm centre on the wall above the floor [m].
         palm_x: Forward position of the left palm on the wall [m]; None leaves it to the posture.
+        com_x: Forward offset of the CoM from the soles' midpoint [m] (0 for standing; other values to check
+            how far the CoM can travel with the palm held, e.g. scenario #2's ±150 mm).
         palm_push: Force with which the palm is expected to press the wall [N]: the contact's |ε| = 30 N of
             the paper. The CoM is shifted towards the wall by palm_push · palm_height / (m g) so that the
             wall's push and gravity balance over the feet and both soles carry the same load (without the
@@ -68,6 +75,7 @@ class StandingSpec:
     palm_height: float = 1.0
     palm_x: float | None = None
     palm_push: float = 30.0
+    com_x: float = 0.0
     joint_margin: float = 0.05
     trunk_weight: float = 3.0
     damping: float = 1e-4
@@ -135,7 +143,7 @@ def _primary(
     if spec.wall_y is not None:
         weight = pin.computeTotalMass(model) * 9.81
         com_y = spec.palm_push * spec.palm_height / weight  # [m] towards the wall
-    errors.append(data.com[0][:2] - (0.0, com_y))
+    errors.append(data.com[0][:2] - (spec.com_x, com_y))
     jacs.append(com_jac[:2])
     if spec.wall_y is not None:
         error, jac = _palm_on_wall(model, data, frames["lpalm"], spec)

@@ -69,6 +69,7 @@ class TaskStack:
             if self.tasks
             else np.zeros(0, bool)
         )
+        self._has_force = bool(self.is_force.any())
         self._rows = [np.asarray(t.rows, dtype=np.intp) for t in self.tasks]
         self.error = np.zeros(self.n)
         self.velocity = np.zeros(self.n)
@@ -98,7 +99,7 @@ class TaskStack:
         np.multiply(self.kp, err, out=ref)
         ref += acc_d
         ref += self.kv * (vel_d - vel)
-        if self.is_force.any():
+        if self._has_force:
             for ti, (task, target) in enumerate(zip(self.tasks, targets, strict=True)):
                 if task.is_force and target.force is not None:
                     ref[self.slices[ti]] = target.force

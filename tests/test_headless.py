@@ -1,0 +1,96 @@
+"""Closed-loop headless runs (MuJoCo + controller), short versions of the paper's scenarios.
+
+The full 20 s scenarios are commands (``wbc-studio headless --scenario paper-1``); these tests shift the
+motions early so that a few simulated seconds exercise the same references.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from controller.cli import main
+from controller.headless import RunOptions, run, write_outputs
+from controller.scenario import config_dir
+
+
+def early_paper1(tmp_path: Path) -> Path:
+    """paper-1 with the CoM move at t = 0.5–2.5 s and the hand move at 3–5 s, 5.5 s long."""
+    text = (config_dir() / "scenarios" / "paper-1.toml").read_text()
+    text = text.replace("duration = 20.0", "duration = 5.5", 1).replace(
+        "window = [9.0, 19.0]", "window = [0.4, 5.5]"
+    )
+    text = text.replace("start = 10.0", "start = 0.5").replace("start = 14.0", "start = 3.0")
+    path = tmp_path / "paper-1-early.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.slow
+def test_paper1_tracks_the_com_and_hand_moves_without_failures(tmp_path: Path) -> None:
+    result = run(RunOptions(scenario=str(early_paper1(tmp_path))))
+    s = result.summary
+    assert not s["fell"]
+    assert s["qp"]["failures"] == 0
+    # the paper's scenario #1 means over 9–19 s: 0.045 mm (CoM) and 0.281 mm (right hand)
+    assert s["tasks"]["com"]["pos_error_mean"] < 0.045e-3
+    assert s["tasks"]["rhand_pos"]["pos_error_mean"] < 0.281e-3
+    for name in ("lfoot", "rfoot"):
+        contact = s["contacts"][name]
+        assert contact["fz_max"] < -30.0  # measured: pressing with more than |ε|
+        assert -0.075 <= contact["cop_x"][0] and contact["cop_x"][1] <= 0.075
+    files = write_outputs(result, tmp_path / "out")
+    assert all(f.exists() and f.stat().st_size > 0 for f in files)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    for key in (
+        "scenario",
+        "weights",
+        "method",
+        "robot",
+        "sim_time_s",
+        "wall_time_s",
+        "fell",
+        "window_s",
+        "tasks",
+        "contacts",
+        "torque",
+        "qp",
+        "timing_ms",
+    ):
+        assert key in summary
+    assert summary["robot"] == {
+        "name": "comanplus",
+        "nv": 34,
+        "actuated": 28,
+        "mass_kg": pytest.approx(65.3, abs=0.5),
+    }
+
+
+def test_bad_scenario_is_one_clear_error_and_nothing_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        (config_dir() / "scenarios" / "paper-1.toml")
+        .read_text()
+        .replace('frame = "rhand"', 'frame = "rhnad"', 1)
+    )
+    out = tmp_path / "out"
+    assert main(["headless", "--scenario", str(bad), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml" in err and "tasks[1].frame" in err and "rhand" in err
+    assert not out.exists()
+
+
+def test_unknown_weight_set_names_the_choices(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["headless", "--scenario", "paper-2", "--weights", "heavy", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "heavy" in err and "priority" in err and "identical" in err
+
+
+@pytest.mark.parametrize("args", [["--duration", "nan"], ["--duration", "-1"], ["--snapshot-every", "0"]])
+def test_out_of_range_options_are_rejected(args: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["headless", "--scenario", "paper-1", "--quiet", *args]) == 2
+    assert "must be" in capsys.readouterr().err

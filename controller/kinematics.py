@@ -4,8 +4,8 @@ Two levels are computed on demand:
 
 * :meth:`Kinematics.update_motion` (RT thread, every tick): frame placements, velocities and the drift
   accelerations at q̈ = 0 (J̇ q̇), the CoM with its velocity and drift, and h = b + g (eq. 1).
-* :meth:`Kinematics.update_dynamics` (non-RT thread): the inverse joint-space inertia A⁻¹, all joint Jacobians and the
-  CoM Jacobian, from which task and contact Jacobians are read.
+* :meth:`Kinematics.update_dynamics` (non-RT thread): the inverse joint-space inertia A⁻¹, all joint
+  Jacobians and the CoM Jacobian, from which task and contact Jacobians are read.
 
 Frames: task Jacobians are LOCAL_WORLD_ALIGNED (linear rows = world velocity of the frame origin, angular
 rows = world angular velocity), so their drift is the *classical* acceleration (design.md §3). Contact

@@ -90,8 +90,8 @@ class Sim:
         mujoco.mj_resetData(self._model, self._data)
         if q is None:
             self._data.qpos[:] = self.robot.standing_qpos
-            # The IK puts soles and palm exactly on their surfaces (distance 0), where MuJoCo's contact detection
-            # is a coin flip: start them engaged, pressed in by about the steady-state penetration.
+            # The IK puts soles and palm exactly on their surfaces (distance 0), where MuJoCo's contact
+            # detection is a coin flip: start them engaged, pressed in by about the steady-state penetration.
             self._data.qpos[2] -= CONTACT_PRELOAD
             if self.robot.scene == "wall":
                 self._data.qpos[1] += CONTACT_PRELOAD

@@ -63,26 +63,28 @@ def priority_maps(
     projections: list[Array | None] = []
     lambdas: list[Array] = []
     ranks: list[bool] = []
-    for m_i, jt_i, force in zip(m_list, jt_list, is_force, strict=True):
+    last = len(m_list) - 1
+    for i, (m_i, jt_i, force) in enumerate(zip(m_list, jt_list, is_force, strict=True)):
         jtp_t = n_t @ jt_i.T  # J̃_{i|p}ᵀ (k × d)
         w_jtp_t = w @ jtp_t
         lam, full = spd_inverse(jtp_t.T @ w_jtp_t, decomposition)
         k_i = jtp_t @ lam
-        n_t = n_t - k_i @ w_jtp_t.T  # K_i J̃_{i|p} W  (W symmetric)
+        if i < last:  # no task below the last one needs its null space
+            n_t = n_t - k_i @ w_jtp_t.T  # K_i J̃_{i|p} W  (W symmetric)
         if force:
             cores.append(jtp_t)
             projections.append(None)
         else:
             cores.append(k_i)
-            projections.append(k_i @ m_i)  # K_i M_i, so P_i = I − K_i M_i
+            projections.append(k_i @ m_i if i > 0 else None)  # K_i M_i, so P_i = I − K_i M_i
         lambdas.append(lam)
         ranks.append(full)
     # Backward accumulation T_i = P_m ⋯ P_{i+1} core_i.
     t_maps: list[Array] = [np.empty(0)] * len(cores)
     p_acc = np.eye(k)
     for i in range(len(cores) - 1, -1, -1):
-        t_maps[i] = p_acc @ cores[i]
+        t_maps[i] = p_acc @ cores[i] if i < last else cores[i]
         km = projections[i]
-        if km is not None:
+        if km is not None:  # (P_1 is never applied: None)
             p_acc = p_acc - p_acc @ km
     return PriorityMaps(tuple(t_maps), tuple(lambdas), tuple(ranks))

@@ -21,10 +21,6 @@ import numpy as np
 from controller.errors import ModelError
 from controller.model import RobotModel, q_pin_from_mj, qpos_from_pin, v_pin_from_mj
 
-_LEVI_CIVITA = np.zeros((3, 3, 3))  # ε_ijk: (a × b)_i = ε_ijk a_j b_k
-_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
-_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
-
 
 @dataclasses.dataclass(frozen=True)
 class SimState:
@@ -144,13 +140,22 @@ class Sim:
         axes = data.contact.frame[:count].reshape(count, 3, 3)  # rows: normal, tangent 1, tangent 2 (world)
         on_geom2 = forces @ axes  # (ncon, 2, 3) force [N] and torque [N·m] in world axes
         # wrench of each contact about the world origin (ncon, 6)
-        moment = np.einsum("ijk,nj,nk->ni", _LEVI_CIVITA, data.contact.pos[:count], on_geom2[:, 0])
+        moment = _cross(data.contact.pos[:count], on_geom2[:, 0])
         at_origin = np.concatenate([on_geom2[:, 0], moment + on_geom2[:, 1]], axis=1)
         # the robot pushes the environment with +wrench when it is geom1, with −wrench when it is geom2
         bodies = model.site_bodyid[sites][:, None]  # (s, 1)
         sign = (model.geom_bodyid[data.contact.geom1[:count]] == bodies).astype(float)
         sign -= model.geom_bodyid[data.contact.geom2[:count]] == bodies  # (s, ncon)
         total = (sign @ at_origin).reshape(-1, 2, 3)  # (s, 2, 3) world axes, about the origin
-        total[:, 1] -= np.einsum("ijk,sj,sk->si", _LEVI_CIVITA, data.site_xpos[sites], total[:, 0])
+        total[:, 1] -= _cross(data.site_xpos[sites], total[:, 0])
         in_site = total @ data.site_xmat[sites].reshape(-1, 3, 3)  # (s, 2, 3): Rᵀ f, Rᵀ m
         return {name: in_site[i].reshape(6) for i, name in enumerate(frames)}
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b for (n, 3) arrays (np.cross and einsum cost ~10× more on these small arrays)."""
+    out = np.empty_like(b)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out

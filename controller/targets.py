@@ -28,6 +28,7 @@ class TargetGenerator:
         self.motions = tuple(motions)
         self._moving = {m.task for m in self.motions}
         self.base: list[TaskTarget] = []
+        self._rest: dict[int, tuple[int, TaskTarget, TaskTarget]] = {}
 
     def hold(self, targets: Sequence[TaskTarget]) -> None:
         """Hold every task at these targets (its measured values, at start and after a reset)."""
@@ -40,13 +41,32 @@ class TargetGenerator:
     def at(self, t: float) -> list[TaskTarget]:
         """The targets at time t [s] since the scenario started."""
         out = []
-        for task, base in zip(self.tasks, self.base, strict=True):
+        for i, (task, base) in enumerate(zip(self.tasks, self.base, strict=True)):
             if task.name not in self._moving:
                 out.append(base)
                 continue
+            phase = self._phase(task.name, t)
+            cached = self._rest.get(i)
+            if phase is not None and cached is not None and cached[0] == phase and cached[1] is base:
+                out.append(cached[2])  # between motions the offset is constant: reuse the target
+                continue
             pos, vel, acc = offsets_at(self.motions, task.name, task.dim, t)
-            out.append(_offset(task, base, pos, vel, acc))
+            target = _offset(task, base, pos, vel, acc)
+            if phase is not None:
+                self._rest[i] = (phase, base, target)
+            out.append(target)
         return out
+
+    def _phase(self, task: str, t: float) -> int | None:
+        """None while a motion of ``task`` is running, else how many of its motions have ended."""
+        ended = 0
+        for m in self.motions:
+            if m.task != task:
+                continue
+            if m.start <= t <= m.start + m.duration:
+                return None
+            ended += t > m.start + m.duration
+        return ended
 
 
 def _offset(task: Task, base: TaskTarget, pos: Array, vel: Array, acc: Array) -> TaskTarget:

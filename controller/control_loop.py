@@ -1,17 +1,18 @@
 """The RT thread at 1 kHz and its non-RT side (paper Fig. 1–2): :class:`ControlLoop`.
 
 RT thread, every tick: drain commands → read the sim state → post it to the non-RT side → take the
-newest snapshot (never waits) → targets → ``WholeBodyController.step`` → apply Γ → ``Sim.step`` → hook →
-record timing. The non-RT side (``nonrt.py``: a worker process by default, or a thread) loops on the newest
-state and publishes snapshots. Modes: paced at wall-clock 1 kHz with re-sync (``paced=True``, the
-interactive controller) or as fast as possible (``paced=False``); :func:`run_async` is the async twin of
-the lock-step ``headless.run``. Extension points (commands, per-tick hook): ``loop_options.py``.
+newest snapshot fetched at the end of the previous tick (never waits) → targets →
+``WholeBodyController.step`` → apply Γ → ``Sim.step`` → hook → record timing → fetch the next snapshot in
+the slack. The non-RT side (``nonrt.py``, ``nonrt_process.py``: a worker process by default, or a thread)
+loops on the newest state and publishes snapshots. Modes: paced at wall-clock 1 kHz with re-sync
+(``paced=True``, the interactive controller) or as fast as possible (``paced=False``); ``loop.run_async`` is
+the async twin of the lock-step ``headless.run``. Extension points (commands, per-tick hook) and the
+measured defaults: ``loop_options.py``.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import queue
 import sys
 import threading
@@ -23,6 +24,7 @@ from controller.loop_options import Command, LoopContext, LoopError, LoopOptions
 from controller.nonrt import NonRtThread
 from controller.nonrt_process import NonRtProcess
 from controller.pacing import Pacer
+from controller.scheduling import pin, prioritise, split_cpus
 from controller.sim import Sim
 from controller.timing import LoopStatus, TickRing, window_status
 
@@ -58,6 +60,10 @@ class ControlLoop:
         self.context = LoopContext(self.assembly, self.sim, self._stop.set)
         self._rejected = 0
         self._last_rejection = ""
+        #: Scheduling of the RT thread as obtained ("normal" unless rt_priority/rt_nice were granted).
+        self.rt_policy = "normal"
+        #: Scheduling of the non-RT thread/worker as obtained.
+        self.nonrt_policy = "normal"
 
     # ---- lifecycle ------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -84,24 +90,29 @@ class ControlLoop:
             raise
         self._thread = threading.Thread(target=self._run, args=(first,), name="wbc-rt", daemon=True)
         self._thread.start()
-        if o.rt_priority is not None or o.rt_nice:
-            self._prioritise(o.rt_priority, o.rt_nice)
+        self._schedule()
 
-    def _prioritise(self, priority: int | None, nice: int) -> None:
-        """Give the RT thread SCHED_FIFO ``priority`` and/or ``nice`` (Linux per-thread)."""
-        assert self._thread is not None and self._thread.native_id is not None
-        tid = self._thread.native_id
-        try:
-            if priority is not None:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-            if nice:
-                os.setpriority(os.PRIO_PROCESS, tid, nice)
-        except (AttributeError, OSError) as exc:
+    def _schedule(self) -> None:
+        """Apply the requested priorities and CPU pinning (best effort unless ``require_priority``)."""
+        o, thread, nonrt = self.options, self._thread, self._nonrt
+        assert thread is not None and thread.native_id is not None and nonrt is not None
+        self.rt_policy, error = prioritise(thread.native_id, o.rt_priority, o.rt_nice)
+        nonrt_notes = [nonrt.nice_note or (f"nice {o.nonrt_nice}" if o.nonrt_nice else "")]
+        if o.pin_cpus:
+            split = split_cpus()
+            if split is None:
+                nonrt_notes.append("not pinned: fewer than 2 CPUs")
+            else:
+                rt_cpus, nonrt_cpus = split
+                self.rt_policy += ", " + (pin(thread.native_id, rt_cpus) or f"CPU {sorted(rt_cpus)}")
+                nonrt_notes.append(pin(nonrt.native_id, nonrt_cpus) or f"CPUs {sorted(nonrt_cpus)}")
+        self.nonrt_policy = ", ".join(n for n in nonrt_notes if n) or "normal"
+        if error and o.require_priority:
             self.stop()
             raise LoopError(
-                f"cannot raise the RT thread's priority (SCHED_FIFO {priority}, nice {nice}): {exc}; "
-                "run without rt_priority/rt_nice or grant CAP_SYS_NICE"
-            ) from None
+                f"{error}; run without rt_priority/rt_nice, with require_priority=False, "
+                "or grant CAP_SYS_NICE"
+            )
 
     def stop(self) -> None:
         """Stop the RT thread and the non-RT side and wait for both (idempotent; never raises)."""
@@ -165,8 +176,10 @@ class ControlLoop:
         pacer = Pacer(period, round(o.resync_s * 1e9), round(o.spin_s * 1e9)) if o.paced else None
         clock, stop, commands = time.perf_counter_ns, self._stop, self.commands
         adopt_ns = math.inf if o.adopt_lateness_s is None else o.adopt_lateness_s * 1e9
-        max_age = o.adopt_max_age
-        snap = previous = first
+        max_age, every = o.adopt_max_age, o.adopt_every
+        adopted_at = -every
+        snap = previous = pending = first
+        prefetch = o.prefetch
         tick, late_total, qp_failures = 0, 0, 0
         origin = clock()
         if pacer is not None:
@@ -181,8 +194,10 @@ class ControlLoop:
                     self._drain()
                 state = sim.state()
                 nonrt.post_state(tick, state.q)
-                if start - due <= adopt_ns or tick - snap.tick >= max_age:
-                    snap = nonrt.latest()
+                if (tick - adopted_at >= every and start - due <= adopt_ns) or tick - snap.tick >= max_age:
+                    snap = pending if prefetch else nonrt.latest()
+                    if snap is not previous:
+                        adopted_at = tick
                 targets = gen.at(state.t)
                 out = ctl.step(state.q, state.v, targets, snap)
                 sim.apply(out.torque)
@@ -198,6 +213,8 @@ class ControlLoop:
                     due - origin, start - due, end - start, out.rt_ns, nonrt_ms * 1e6, tick - snap.tick,
                     out.qp_iterations, out.qp_ok, late,
                 )  # fmt: skip
+                if prefetch:  # poll + decode in the slack before the next tick, off its critical path
+                    pending = nonrt.latest()
                 late_total += late
                 qp_failures += not out.qp_ok
                 tick += 1
@@ -211,9 +228,10 @@ class ControlLoop:
         except BaseException as exc:  # surfaced by wait(); the loop must not die silently
             self._failure = exc
         finally:
-            count = tick % window or window
-            now = clock()
-            self._publish_status(count, origin, now, now - window_start, late_total, pacer, qp_failures)
+            if tick % window or tick == 0:  # the ticks since the last status (none if it was just published)
+                now = clock()
+                span = now - window_start
+                self._publish_status(tick % window, origin, now, span, late_total, pacer, qp_failures)
 
     def _publish_status(
         self, window: int, origin: int, now: int, window_ns: int, late: int, pacer: Pacer | None, qp_fail: int

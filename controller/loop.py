@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -58,14 +59,16 @@ class _Recording:
         self.recorder = Recorder(n, asm.tasks, asm.robot.k, 6 * len(asm.contacts))
         kinds = [t.kind for t in asm.tasks]
         self.com_index = next((i for i, k in enumerate(kinds) if k in ("com", "com_orientation")), None)
-        self.com0 = loop.sim.com()[2]  # [m] after reset, before start() resets again (same posture)
+        self.com0: float | None = None  # [m] CoM height at the first tick
         self.fell = False
 
     def __call__(self, ctx: LoopContext, info: TickInfo) -> None:
         sim, frames = ctx.sim, self.frames
         wrenches = sim.contact_wrenches(frames)
         measured = np.concatenate([wrenches[f] for f in frames]) if frames else np.zeros(0)
-        com = sim.com()
+        com = ctx.controller.kin_rt.com()  # at the state this tick controlled (as headless.run records it)
+        if self.com0 is None:
+            self.com0 = float(com[2])
         target = info.targets[self.com_index].values[0] if self.com_index is not None else None
         self.recorder.record(info.state.t, info.output, measured, com, target, info.nonrt_ms, info.age_ticks)
         if not np.isfinite(com).all() or com[2] < self.com0 - FALL_DROP_M:
@@ -79,6 +82,7 @@ def run_async(
     paced: bool = False,
     switch_interval_s: float | None = None,
     progress: Callable[[float, float], None] | None = None,
+    **loop_fields: Any,
 ) -> RunResult:
     """A headless run with the real RT thread and non-RT side (the async twin of ``headless.run``).
 
@@ -89,6 +93,7 @@ def run_async(
         paced: True: wall-clock 1 kHz; False: as fast as possible.
         switch_interval_s: ``sys.setswitchinterval`` for the thread route [s].
         progress: Called about twice a second with (simulated, total) time [s].
+        loop_fields: Further :class:`LoopOptions` fields (e.g. ``adopt_every=1``, ``spin_s=0.0``).
 
     Returns:
         Assembly, recorded signals (as ``headless.run``) and a summary with ``"snapshot_every": 0``
@@ -99,7 +104,12 @@ def run_async(
     if not (duration > 0 and math.isfinite(duration)):
         raise WbcError(f"--duration must be a positive number of seconds, got {duration}")
     loop_options = LoopOptions(
-        source=source, nonrt=nonrt, paced=paced, duration_s=duration, switch_interval_s=switch_interval_s
+        source=source,
+        nonrt=nonrt,
+        paced=paced,
+        duration_s=duration,
+        switch_interval_s=switch_interval_s,
+        **loop_fields,
     )
     loop = ControlLoop(loop_options)
     recording = _Recording(loop, round(duration / loop.dt))

@@ -37,6 +37,15 @@ class LoopError(WbcError):
 class LoopOptions:
     """How to run the two-sided loop (validated by :meth:`validate`).
 
+    The defaults are the measured best on this 2-core VM (docs/performance.md, strategy_study.py): a worker
+    process for the non-RT side (threads share the GIL: 49–98 % late ticks), busy-waiting through the slack
+    instead of sleeping (an idle vCPU makes the next tick ~40 % slower: 13–21 % late → < 1 %), the RT
+    thread at nice −20 when the OS allows it (SCHED_FIFO cannot busy-wait: the kernel throttles RT threads
+    at 95 % of a CPU), the next snapshot fetched in the slack after each tick, and a re-sync as soon as
+    the loop is 2 ms behind. design.md §6 asks for a re-sync only beyond 0.1 s; measured, catching up
+    lags of up to 0.1 s back to back multiplies the late ticks (~3 per ms of stall at ~0.35 ms of slack
+    per tick), while re-syncing at 2 ms cost no measurable real-time factor (≥ 0.999).
+
     Attributes:
         source: The controller to build (scenario, weights, method, decomposition).
         nonrt: Non-RT carrier, one of :data:`NONRT_KINDS`.
@@ -44,18 +53,28 @@ class LoopOptions:
         duration_s: Stop after this much simulated time [s]; None runs until :meth:`stop`.
         switch_interval_s: With ``nonrt="thread"``: ``sys.setswitchinterval`` during the run [s]
             (None keeps the interpreter's, 5 ms by default).
-        resync_s: Paced: re-sync when behind schedule by more than this [s].
+        resync_s: Paced: re-sync when behind schedule by more than this [s] (0.1 s: design.md §6).
         spin_s: Paced: busy-wait this long before each due time instead of sleeping [s].
         nonrt_delay_s: Extra sleep after each snapshot computation [s], to emulate a slower non-RT side.
         rt_priority: SCHED_FIFO priority of the RT thread (1–99; Linux, needs CAP_SYS_NICE); None keeps
             the normal time-sharing policy.
         rt_nice: Nice value of the RT thread (−20…0; below 0 needs CAP_SYS_NICE): a time-sharing
             alternative to ``rt_priority`` that the kernel's RT throttling does not stall.
-        nonrt_nice: Nice value added to the non-RT thread or process (0–19): lets the RT thread win a
-            contended core.
+        require_priority: If the OS refuses ``rt_priority``/``rt_nice``: True raises, False runs at normal
+            priority and says so in ``ControlLoop.rt_policy``.
+        pin_cpus: Pin the RT thread to the last CPU and the non-RT side to the others (Linux), so that
+            neither preempts the other and the scheduler never migrates them.
+        nonrt_nice: Nice value of the non-RT thread or process (−20…19): > 0 lets the RT thread win a
+            core it shares with the non-RT side; < 0 (needs CAP_SYS_NICE) lets the non-RT side win against
+            other programs.
         adopt_lateness_s: Take a newer snapshot only on ticks that start at most this late [s]: a new
             snapshot costs the QP a full matrix update (~0.2 ms here), so a tick that is already behind
             keeps the current one and catches up. None: always take the newest.
+        prefetch: Poll (and, for the process route, decode ~20–80 µs) the newest snapshot at the end of
+            each tick, in its slack, rather than at the start of the next one.
+        adopt_every: ... and at most every this many ticks [ticks]: each adoption costs the RT tick the QP's
+            full matrix update, so adopting every 2nd or 3rd tick halves or thirds the expensive ticks for one
+            or two ticks of snapshot age.
         adopt_max_age: ... unless the snapshot in use is this old [ticks]: then take the newest anyway.
         status_every: Ticks per status window (the status line, rate and percentiles) [ticks].
         ring_ticks: Ticks of timing kept in the ring buffer [ticks].
@@ -66,13 +85,17 @@ class LoopOptions:
     paced: bool = True
     duration_s: float | None = None
     switch_interval_s: float | None = None
-    resync_s: float = 0.1
-    spin_s: float = 0.0
+    resync_s: float = 2e-3
+    spin_s: float = 1e-3
     nonrt_delay_s: float = 0.0
     rt_priority: int | None = None
-    rt_nice: int = 0
+    rt_nice: int = -20
+    require_priority: bool = False
+    pin_cpus: bool = False
     nonrt_nice: int = 0
     adopt_lateness_s: float | None = 2e-4
+    prefetch: bool = True
+    adopt_every: int = 1
     adopt_max_age: int = 10
     status_every: int = 1000
     ring_ticks: int = 1 << 17
@@ -97,10 +120,12 @@ class LoopOptions:
             raise LoopError(f"rt_nice must be −20…0, got {self.rt_nice}")
         if self.adopt_lateness_s is not None and not self.adopt_lateness_s >= 0:
             raise LoopError(f"adopt_lateness_s must be ≥ 0 s or None, got {self.adopt_lateness_s}")
+        if self.adopt_every < 1:
+            raise LoopError(f"adopt_every must be ≥ 1 tick, got {self.adopt_every}")
         if self.adopt_max_age < 1:
             raise LoopError(f"adopt_max_age must be ≥ 1 tick, got {self.adopt_max_age}")
-        if not 0 <= self.nonrt_nice <= 19:
-            raise LoopError(f"nonrt_nice must be 0–19, got {self.nonrt_nice}")
+        if not -20 <= self.nonrt_nice <= 19:
+            raise LoopError(f"nonrt_nice must be −20…19, got {self.nonrt_nice}")
         if self.status_every < 1 or self.ring_ticks < self.status_every:
             raise LoopError(
                 "need status_every ≥ 1 and ring_ticks ≥ status_every, "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import platform
 import resource
@@ -24,7 +25,7 @@ def _cpu_model() -> str:
 
 def _numpy_blas() -> str:
     try:
-        from threadpoolctl import threadpool_info  # type: ignore[import-not-found]
+        from threadpoolctl import threadpool_info
 
         libs = [
             f"{i.get('internal_api')} {i.get('version')} ({i.get('num_threads')} threads)"
@@ -34,7 +35,7 @@ def _numpy_blas() -> str:
             return "; ".join(libs)
     except ImportError:
         pass
-    config: Any = np.show_config(mode="dicts")  # type: ignore[no-untyped-call]
+    config: Any = np.show_config(mode="dicts")
     blas = config.get("Build Dependencies", {}).get("blas", {})
     threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
     return f"{blas.get('name', '?')} {blas.get('version', '?')} (OPENBLAS_NUM_THREADS={threads})"
@@ -96,6 +97,14 @@ class LoadMeter:
 
     @staticmethod
     def _own_seconds() -> float:
+        """CPU seconds of this process, its finished children and its running children (the worker)."""
         own = resource.getrusage(resource.RUSAGE_SELF)
-        children = resource.getrusage(resource.RUSAGE_CHILDREN)
-        return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+        done = resource.getrusage(resource.RUSAGE_CHILDREN)
+        running = 0.0
+        for child in multiprocessing.active_children():
+            try:  # /proc/<pid>/stat fields 14 and 15: utime and stime [clock ticks]
+                fields = Path(f"/proc/{child.pid}/stat").read_text().rsplit(")", 1)[1].split()
+                running += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+            except (OSError, IndexError, ValueError):
+                pass
+        return own.ru_utime + own.ru_stime + done.ru_utime + done.ru_stime + running

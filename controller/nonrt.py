@@ -15,7 +15,6 @@ Both offer the same RT-side interface: ``post_state``, ``latest``, ``check``; an
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 import traceback
@@ -27,6 +26,7 @@ from numpy.typing import NDArray
 from controller.dynamics import DynamicsSnapshot
 from controller.errors import WbcError
 from controller.exchange import Latest
+from controller.scheduling import renice
 
 Array = NDArray[np.float64]
 
@@ -52,11 +52,12 @@ class NonRtThread:
         compute: (q, tick) → snapshot, e.g. ``WholeBodyController.snapshot`` (uses its own Pinocchio data).
         first: The snapshot the RT side uses until the first one computed here.
         delay_s: Extra sleep after each computation [s]: emulates a slower non-RT computer (tests, studies).
-        nice: Nice increment of the thread (Linux per-thread priority), 0–19.
+        nice: Nice value of the thread (Linux per-thread), −20…19 (best effort: see :attr:`nice_note`).
         """
         self._compute = compute
         self._delay_s = delay_s
         self._nice = nice
+        self.nice_note = ""
         self._state: Latest[tuple[int, Array]] = Latest((first.tick, first.q))
         self._snapshot: Latest[DynamicsSnapshot] = Latest(first)
         self._failure: Latest[str] = Latest("")
@@ -67,8 +68,8 @@ class NonRtThread:
         """Start the thread (named ``wbc-nonrt``)."""
         self._thread = threading.Thread(target=self._run, name="wbc-nonrt", daemon=True)
         self._thread.start()
-        if self._nice and self._thread.native_id is not None:
-            os.setpriority(os.PRIO_PROCESS, self._thread.native_id, self._nice)
+        if self._thread.native_id is not None:
+            self.nice_note = renice(self._thread.native_id, self._nice)
 
     def _run(self) -> None:
         last = -1
@@ -85,6 +86,11 @@ class NonRtThread:
                 last = tick
         except Exception:
             self._failure.publish(traceback.format_exc())
+
+    @property
+    def native_id(self) -> int:
+        """The thread's OS id (for scheduling), 0 before start."""
+        return (self._thread.native_id or 0) if self._thread is not None else 0
 
     def post_state(self, tick: int, q: Array) -> None:
         """RT side: the newest configuration (nq,) at ``tick``; ``q`` must not be modified afterwards."""

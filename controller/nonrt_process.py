@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from controller.dynamics import DynamicsSnapshot
 from controller.exchange import SeqlockBuffer
 from controller.nonrt import IDLE_POLL_S, NonRtError
+from controller.scheduling import renice
 from controller.snapshot_codec import SnapshotChannel, SnapshotCodec
 from controller.source import AssemblySource
 
@@ -85,12 +86,9 @@ def worker_main(
     nq: int,
     snapshot_size: int,
     delay_s: float,
-    nice: int,
 ) -> None:
     """Entry point of the worker process (spawned by :class:`NonRtProcess`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if nice:
-        os.nice(nice)
     control = _Control(shared_memory.SharedMemory(name=names[2]), owner=False)
     state = snapshots = None
     try:
@@ -141,13 +139,14 @@ class NonRtProcess:
         first: A snapshot of this controller at the start state: the RT side uses it until the worker's
             first one arrives, and it fixes the shared layout.
         delay_s: Extra sleep after each computation [s] (emulates a slower non-RT computer).
-        nice: Nice increment of the worker process, 0–19.
+        nice: Nice value of the worker process, −20…19 (best effort: :attr:`nice_note` says if refused).
         """
         self._source = source
         self._first = first
         self._current = first
         self._delay_s = delay_s
         self._nice = nice
+        self.nice_note = ""
         self._codec = SnapshotCodec(first)
         self._nq = first.q.size
         self._state_vec = np.empty(1 + self._nq)
@@ -172,7 +171,7 @@ class NonRtProcess:
         context = mp.get_context("spawn")
         process = context.Process(
             target=worker_main,
-            args=(self._source, names, self._nq, self._codec.size, self._delay_s, self._nice),
+            args=(self._source, names, self._nq, self._codec.size, self._delay_s),
             name="wbc-nonrt",
             daemon=True,
         )
@@ -182,6 +181,7 @@ class NonRtProcess:
             self.stop()
             raise
         self._process = process
+        self.nice_note = renice(process.pid or 0, self._nice)
         deadline = time.monotonic() + timeout_s
         while not control.flags[_READY]:
             if control.flags[_FAILED] or not process.is_alive() or time.monotonic() > deadline:
@@ -189,6 +189,11 @@ class NonRtProcess:
                 self.stop()
                 raise NonRtError(f"the non-RT worker did not start ({timeout_s:g} s allowed): {reason}")
             time.sleep(0.01)
+
+    @property
+    def native_id(self) -> int:
+        """The worker's process id (for scheduling), 0 before start."""
+        return (self._process.pid or 0) if self._process is not None else 0
 
     def post_state(self, tick: int, q: Array) -> None:
         """RT side: publish the newest configuration (nq,) at ``tick`` (never blocks)."""

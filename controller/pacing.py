@@ -1,10 +1,14 @@
 """Wall-clock pacing of the RT loop: one tick per period, re-sync instead of bursting.
 
-Tick k is due at s_k = t₀ + k·Δt. :meth:`Pacer.wait` sleeps until the next due time (``time.sleep``
-until ``spin`` before it, then a short busy-wait for sub-100 µs accuracy). A tick that is behind its
+Tick k is due at s_k = t₀ + k·Δt. :meth:`Pacer.wait` sleeps until ``spin`` before the next due time, then
+busy-waits on ``time.sleep(0)`` (which releases the GIL and yields the CPU to a runnable thread, but does not
+let the CPU idle). On this VM an idle vCPU costs the next tick dearly (measured: ticks 40 % slower and 10–20 %
+of them late when sleeping between ticks, < 1 % late when busy-waiting), so the loop's default is to spin
+through the whole slack. A tick that is behind its
 schedule by less than ``resync`` starts at once, so the loop catches up on a short hiccup; behind by
 more, the schedule jumps to *now* (t₀ moves, the missed slots are dropped and counted), so the loop
-never runs a long burst of back-to-back ticks after a stall (design.md §6).
+never runs a long burst of back-to-back ticks after a stall (design.md §6). The tick that re-syncs is
+still reported against its original due time, so a stall is never hidden from the late-tick count.
 
 The clock and the sleep are injectable for tests.
 """
@@ -35,9 +39,8 @@ class Pacer:
         """Args:
         period_ns: Δt [ns], > 0.
         resync_ns: Lag beyond which the schedule re-syncs to now [ns], ≥ period_ns.
-        spin_ns: Busy-wait this long before a due time instead of sleeping [ns], ≥ 0. Sleeping alone
-            overshoots by ~0.1 ms on Linux; spinning holds the GIL, so keep it 0 when another Python
-            thread of this process must run meanwhile.
+        spin_ns: Busy-wait this long before a due time instead of sleeping [ns], ≥ 0 (≥ period: never
+            sleep). Sleeping alone overshoots by ~0.1 ms on Linux and lets the CPU idle.
         clock: Monotonic clock [ns].
         sleep: Sleep function [s].
         """
@@ -62,19 +65,22 @@ class Pacer:
         self._next = self.origin_ns = self._clock()
 
     def wait(self) -> int:
-        """Block until the next tick is due; return its due time s_k [ns] (clock units)."""
+        """Block until the next tick is due; return its due time s_k [ns] (clock units, before re-sync)."""
         due = self._next
         now = self._clock()
         lag = now - due
         if lag > self.resync_ns:
+            # re-sync: this tick runs now and is reported late against its own due time; the schedule
+            # restarts from now, dropping the missed slots instead of running them back to back
             self.resyncs += 1
             self.skipped += lag // self.period_ns
-            due = now
-        elif lag < 0:
+            self._next = now + self.period_ns
+            return due
+        if lag < 0:
             remaining = -lag - self.spin_ns
             if remaining > 0:
                 self._sleep(remaining * 1e-9)
             while self._clock() < due:
-                pass
+                self._sleep(0.0)  # releases the GIL and yields, but keeps this CPU awake
         self._next = due + self.period_ns
         return due

@@ -22,25 +22,30 @@ from controller.machine import LoadMeter, machine_info
 from controller.source import AssemblySource
 from controller.timing import percentile
 
-#: name → LoopOptions fields. Unless "always newest", a tick that starts > 0.2 ms late keeps its snapshot.
+#: name → LoopOptions fields: each entry overrides the same baseline — normal priority, sleep until each
+#: due time, re-sync only beyond 0.1 s (design.md §6), take the newest snapshot unless the tick starts late.
+_BASE = {"rt_priority": None, "rt_nice": 0, "resync_s": 0.1, "spin_s": 0.0, "prefetch": False}
+_FIFO = {"rt_priority": 50}
+_SKIP = {"resync_s": 2e-3}
+_SPIN = {"spin_s": 1e-3}  # busy-wait the whole slack: the vCPU never idles between ticks
+_DEFAULT = {**_SKIP, **_SPIN, "rt_nice": -20, "prefetch": True}
 STRATEGIES: dict[str, dict[str, Any]] = {
     "thread, switch 5 ms (default)": {"nonrt": "thread"},
-    "thread, switch 1 ms": {"nonrt": "thread", "switch_interval_s": 1e-3},
     "thread, switch 0.2 ms": {"nonrt": "thread", "switch_interval_s": 2e-4},
-    "thread, switch 0.05 ms": {"nonrt": "thread", "switch_interval_s": 5e-5},
-    "thread 0.2 ms, RT nice -20": {"nonrt": "thread", "switch_interval_s": 2e-4, "rt_nice": -20},
-    "thread 0.2 ms, RT SCHED_FIFO": {"nonrt": "thread", "switch_interval_s": 2e-4, "rt_priority": 50},
-    "process, always newest": {"nonrt": "process", "adopt_lateness_s": None},
+    "thread 0.2 ms, RT FIFO, resync 2 ms": {"nonrt": "thread", "switch_interval_s": 2e-4, **_FIFO, **_SKIP},
     "process": {"nonrt": "process"},
-    "process, RT nice -20, always newest": {"nonrt": "process", "rt_nice": -20, "adopt_lateness_s": None},
-    "process, RT nice -20": {"nonrt": "process", "rt_nice": -20},
-    "process, RT SCHED_FIFO": {"nonrt": "process", "rt_priority": 50},
+    "process, RT FIFO, resync 2 ms": {"nonrt": "process", **_FIFO, **_SKIP},
+    "process, resync 2 ms, spin": {"nonrt": "process", **_SKIP, **_SPIN},
+    "process, resync 2 ms, spin, RT nice -20": {"nonrt": "process", **_SKIP, **_SPIN, "rt_nice": -20},
+    "loop default (+ prefetch)": {"nonrt": "process", **_DEFAULT},
+    "loop default, adopt every 3": {"nonrt": "process", **_DEFAULT, "adopt_every": 3},
+    "loop default, pinned CPUs": {"nonrt": "process", **_DEFAULT, "pin_cpus": True},
 }
 
 
 def measure(source: AssemblySource, seconds: float, **fields: Any) -> dict[str, float]:
     """One paced run; figures over every tick after the first 0.5 s (warm-up)."""
-    options = LoopOptions(source=source, paced=True, duration_s=seconds, **fields)
+    options = LoopOptions(source=source, paced=True, duration_s=seconds, **{**_BASE, **fields})
     meter = LoadMeter()
     with ControlLoop(options) as loop:
         meter.start()

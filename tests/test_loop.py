@@ -1,0 +1,203 @@
+"""The two-sided loop: pacing, slow non-RT side, clean start/stop, hooks, and lock-step repeatability.
+
+Timing assertions are loose on purpose (this 2-core machine is shared and noisy); the properties checked
+are structural: the age grows when the non-RT side is slow while the RT rate holds, nothing is left
+running after ``stop``, and the lock-step runner is deterministic.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.control_loop import ControlLoop
+from controller.errors import WbcError
+from controller.headless import RunOptions, run
+from controller.loop import run_async
+from controller.loop_options import LoopContext, LoopError, LoopOptions, TickInfo
+from controller.nonrt_process import NonRtProcess
+from controller.pacing import Pacer, PacingError
+from controller.sim import Sim
+from controller.source import AssemblySource
+
+SLOW_NONRT_S = 0.02  # [s] extra time per snapshot: the snapshot age grows to ~20–25 ticks
+STAND_TOL_M = 0.005  # [m] CoM drift allowed while the snapshot is that old
+
+
+class FakeClock:
+    """A clock that advances only when slept on (or by hand)."""
+
+    def __init__(self) -> None:
+        self.now = 0
+
+    def __call__(self) -> int:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += round(seconds * 1e9)
+
+
+def test_pacer_sleeps_to_each_due_time_and_catches_up_short_lags() -> None:
+    clock = FakeClock()
+    pacer = Pacer(1_000_000, resync_ns=100_000_000, clock=clock, sleep=clock.sleep)
+    pacer.start()
+    assert [pacer.wait() for _ in range(3)] == [0, 1_000_000, 2_000_000]
+    assert clock.now == 2_000_000
+    clock.now += 5_500_000  # a 5.5 ms stall: the next ticks run at once until back on schedule
+    assert pacer.wait() == 3_000_000 and clock.now == 7_500_000
+    assert pacer.resyncs == 0
+
+
+def test_pacer_resyncs_instead_of_bursting_after_a_long_stall() -> None:
+    clock = FakeClock()
+    pacer = Pacer(1_000_000, resync_ns=100_000_000, clock=clock, sleep=clock.sleep)
+    pacer.start()
+    pacer.wait()
+    clock.now += 250_000_000  # 0.25 s stall
+    assert pacer.wait() == 1_000_000  # reported against its own due time: late, not hidden
+    start = clock.now
+    assert pacer.wait() == start + 1_000_000  # the schedule restarted from now: no burst of 249 ticks
+    assert pacer.resyncs == 1 and pacer.skipped == 249
+
+
+def test_pacer_rejects_bad_parameters() -> None:
+    with pytest.raises(PacingError, match="period"):
+        Pacer(0)
+    with pytest.raises(PacingError, match="re-sync"):
+        Pacer(1_000_000, resync_ns=10)
+
+
+def test_loop_options_are_validated() -> None:
+    with pytest.raises(LoopError, match="kinds are: process, thread"):
+        LoopOptions(nonrt="fork").validate()
+    with pytest.raises(LoopError, match="only applies to nonrt='thread'"):
+        LoopOptions(nonrt="process", switch_interval_s=1e-4).validate()
+
+
+def test_lockstep_runs_are_bit_for_bit_repeatable() -> None:
+    """Two 0.3 s paper-1 runs in one fresh interpreter give identical arrays (timing signals aside).
+
+    Run with proxsuite's portable build: its AVX2/AVX-512 builds depend on the solver workspace's heap
+    alignment at the 1e-11 level (see tests/lockstep_child.py), which no runner can make repeatable.
+    """
+    child = subprocess.run(
+        [sys.executable, "-m", "tests.lockstep_child"],
+        cwd=Path(__file__).resolve().parents[1],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    result = json.loads(child.stdout.strip().splitlines()[-1])
+    assert result["proxsuite"] == "proxsuite.proxsuite_pywrap.proxqp"
+    assert result["ticks"] == 300
+    assert result["differing"] == {}
+
+
+def test_slow_nonrt_side_ages_the_snapshot_while_the_rt_rate_and_the_robot_hold() -> None:
+    com: list[np.ndarray] = []
+
+    def hook(ctx: LoopContext, info: TickInfo) -> None:
+        com.append(ctx.controller.kin_rt.com().copy())
+
+    options = LoopOptions(nonrt="thread", paced=True, duration_s=2.0, nonrt_delay_s=SLOW_NONRT_S)
+    with ControlLoop(options, on_tick=hook) as loop:
+        loop.wait()
+    status, ring = loop.status, loop.ring.arrays()
+    assert status is not None and status.ticks == 2000
+    age = ring["age_ticks"][500:]
+    assert np.median(age) >= 15  # ~20–25 ticks: 20 ms of sleep + ~1 ms of computation per snapshot
+    assert status.real_time_factor > 0.95  # the RT thread kept (close to) 1 kHz of wall time
+    assert status.qp_failures == 0
+    drift = np.linalg.norm(np.array(com) - com[0], axis=1)
+    assert drift.max() < STAND_TOL_M  # still standing, holding its CoM within 5 mm with a ~20-tick snapshot
+
+
+def _shm_names() -> set[str]:
+    return set(os.listdir("/dev/shm")) if Path("/dev/shm").is_dir() else set()
+
+
+@pytest.mark.parametrize("nonrt", ["thread", "process"])
+def test_start_stop_leaves_no_thread_process_or_segment_behind(nonrt: str) -> None:
+    threads, segments = set(threading.enumerate()), _shm_names()
+    loop = ControlLoop(LoopOptions(nonrt=nonrt, paced=True))
+    loop.start()
+    assert not loop.wait(0.3)  # still running: no duration
+    names = {t.name for t in threading.enumerate()}
+    assert "wbc-rt" in names
+    if nonrt == "process":
+        assert [p.name for p in mp.active_children()] == ["wbc-nonrt"]
+    loop.stop()
+    assert set(threading.enumerate()) == threads
+    assert mp.active_children() == []
+    assert _shm_names() == segments
+    assert loop.status is not None and loop.status.ticks > 100
+    with pytest.raises(LoopError, match="runs once"):
+        loop.start()
+
+
+def test_worker_process_computes_the_same_snapshot_as_this_process() -> None:
+    asm = AssemblySource("paper-1").build()
+    ctl = asm.controller
+    q = Sim(asm.robot).state().q
+    first = ctl.snapshot(q, 0)
+    worker = NonRtProcess(AssemblySource("paper-1"), first)
+    worker.start()
+    try:
+        moved = q.copy()
+        moved[7:] += 0.01 * np.random.default_rng(0).standard_normal(moved.size - 7)  # joints [rad]
+        worker.post_state(5, moved)
+        deadline = time.monotonic() + 10.0
+        while (snap := worker.latest()).tick != 5 and time.monotonic() < deadline:
+            time.sleep(0.001)
+        worker.check()
+    finally:
+        worker.stop()
+    expected = ctl.snapshot(moved, 5)
+    assert snap.tick == 5
+    for name in ("q", "j_phi", "t_tasks", "t_w", "jbar_c_t", "lambda_c", "grasp"):
+        np.testing.assert_allclose(getattr(snap, name), getattr(expected, name), rtol=0, atol=1e-12)
+    assert snap.task_full_rank == expected.task_full_rank and snap.w_rank == expected.w_rank
+
+
+def test_commands_run_at_tick_boundaries_hook_sees_every_tick_and_rejections_are_counted() -> None:
+    seen: list[int] = []
+    applied: list[int] = []
+
+    def hook(ctx: LoopContext, info: TickInfo) -> None:
+        seen.append(info.tick)
+
+    def command(ctx: LoopContext) -> None:
+        applied.append(ctx.tick)
+
+    def bad(ctx: LoopContext) -> None:
+        raise WbcError("unknown task 'rhnad'; tasks are: com, rhand_pos")
+
+    loop = ControlLoop(LoopOptions(nonrt="thread", paced=False, duration_s=0.2), on_tick=hook)
+    for c in (command, bad, command):
+        loop.commands.put(c)
+    with loop:
+        loop.wait()
+    status = loop.status
+    assert seen == list(range(200))
+    assert applied == [0, 0]  # drained before the first tick read its state
+    assert status is not None and status.rejected_commands == 1 and "rhnad" in status.last_rejection
+
+
+def test_run_async_records_like_the_lockstep_runner() -> None:
+    result = run_async(RunOptions("paper-1", duration=0.5), nonrt="thread", paced=False)
+    lockstep = run(RunOptions("paper-1", duration=0.05))
+    assert set(result.recorder.arrays()) == set(lockstep.recorder.arrays())
+    s = result.summary
+    assert not s["fell"] and s["snapshot_every"] == 0 and s["async"]["nonrt"] == "thread"
+    assert s["timing_ms"]["age_ticks_p50"] >= 1  # asynchronous: the snapshot is at least a tick old
+    assert result.recorder.count == 500

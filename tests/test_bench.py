@@ -1,0 +1,70 @@
+"""The benchmark's plumbing on tiny sizes: exact bench.json keys, the figure, and the configurations.
+
+The figures themselves are measurements (``wbc-studio bench``), not assertions; this only checks that a
+run produces every key of issue 3 with finite numbers and that the configurations have the stated sizes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from controller import bench_configs as configs
+from controller.bench import BenchSizes, run_bench, write_bench
+from controller.loop_options import LoopOptions
+
+TINY = BenchSizes(ticks=12, warmup=4, reps=10, interactive_s=0.5)
+KEYS = {
+    "machine": {"cpu", "cores", "python", "numpy_blas"},
+    "cod_vs_svd": {"w_cod_ms", "w_svd_ms", "w_ratio", "snapshot_cod_ms", "snapshot_svd_ms", "snapshot_ratio"},
+    "interactive": {
+        "duration_s",
+        "ticks",
+        "late_fraction",
+        "rt_p50",
+        "rt_p99",
+        "age_ticks_p99",
+        "real_time_factor",
+    },
+}
+
+
+def test_configurations_have_the_stated_contacts_and_task_dof() -> None:
+    specs, _ = configs.by_contacts_specs()
+    assert [len(s.contacts) for s in specs.values()] == [1, 2, 3, 4]
+    assert "rhand_pos" not in {t.name for t in specs["4"].tasks}  # the right palm holds the right hand
+    tspecs, driver, _ = configs.by_tasks_specs()
+    assert [sum(t.dim for t in s.tasks) for s in tspecs.values()] == [3, 6, 12, 18, 20]
+    assert all(len(s.contacts) == 2 for s in tspecs.values()) and driver.tasks[-1].kind == "posture"
+
+
+def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> None:
+    interactive = LoopOptions(nonrt="thread")  # no worker start-up in a unit test
+    bench, details = run_bench(TINY, interactive, progress=lambda _: None)
+    paths = write_bench(tmp_path, bench, details)
+    written = json.loads((tmp_path / "bench.json").read_text())
+    assert set(written) == {"machine", "rt_ms", "nonrt_ms", "cod_vs_svd", "interactive"}
+    for block, keys in KEYS.items():
+        assert set(written[block]) == keys, block
+    for kind in ("rt_ms", "nonrt_ms"):
+        assert set(written[kind]) == {"by_contacts", "by_tasks"}
+        assert list(written[kind]["by_contacts"]) == ["1", "2", "3", "4"]
+        assert list(written[kind]["by_tasks"]) == ["1", "2", "3", "4", "5"]
+        for group in written[kind].values():
+            for figure in group.values():
+                assert set(figure) == {"p50", "p99"} and 0 < figure["p50"] <= figure["p99"]
+    assert all(math.isfinite(v) and v > 0 for v in written["cod_vs_svd"].values())
+    assert written["interactive"]["ticks"] == 500
+    assert paths[2].stat().st_size > 10_000  # a PNG with two panels
+
+
+def test_cli_controller_prints_a_status_line_and_stops(capsys: pytest.CaptureFixture[str]) -> None:
+    from controller.cli import main
+
+    assert main(["controller", "--duration", "1.2", "--nonrt", "thread", "--no-spin"]) == 0
+    out = capsys.readouterr().out
+    assert "controller: paper-1 at 1000 Hz" in out
+    assert " Hz  late " in out and "stopped after 1200 ticks" in out

@@ -1,7 +1,8 @@
 """``wbc-studio``: the command line of WBC Studio.
 
-Subcommands: ``headless`` (a scenario without a browser). The studio itself (bare command), ``controller``,
-``server``, ``bench``, ``probe``, ``send`` and ``echo`` arrive with their issues.
+Subcommands: ``headless`` (a scenario without a browser), ``controller`` (sim + control paced at 1 kHz
+until Ctrl-C, a status line per second), ``bench`` (the computation-cost benchmark). The studio itself (bare
+command), ``server``, ``probe``, ``send`` and ``echo`` arrive with their issues.
 """
 
 from __future__ import annotations
@@ -25,7 +26,86 @@ def _parser() -> argparse.ArgumentParser:
     h.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
     h.add_argument("--out", type=Path, help="output directory (summary.json, timeseries.npz, PNGs)")
     h.add_argument("--quiet", action="store_true", help="no progress output")
+    c = sub.add_parser("controller", help="run sim + controller paced at wall-clock 1 kHz until Ctrl-C")
+    c.add_argument("--scenario", default="paper-1", help="scenario name or path (default: paper-1)")
+    c.add_argument("--duration", type=float, help="stop after this much simulated time [s] (default: never)")
+    c.add_argument("--weights", help="weight set name or path")
+    c.add_argument("--method", help="controller method: proposed (default) or pinv")
+    c.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
+    c.add_argument("--nonrt", choices=["process", "thread"], help="non-RT carrier (default: process)")
+    c.add_argument(
+        "--rt-priority",
+        type=int,
+        help="SCHED_FIFO priority of the RT thread, 1-99 (default: none, busy-wait at nice -20)",
+    )
+    c.add_argument("--no-spin", action="store_true", help="sleep between ticks instead of busy-waiting")
+    b = sub.add_parser("bench", help="computation-cost benchmark (paper IV-D, Fig. 14): DIR/bench.json + PNG")
+    b.add_argument("--out", type=Path, required=True, help="output directory")
+    b.add_argument("--quick", action="store_true", help="short run (~20 s): fewer ticks, 5 s interactive")
     return p
+
+
+def _controller(args: argparse.Namespace) -> int:
+    from controller.loop import AssemblySource, ControlLoop, LoopOptions
+
+    if args.duration is not None and not args.duration > 0:
+        raise WbcError(f"--duration must be a positive number of seconds, got {args.duration}")
+    defaults = LoopOptions()
+    fifo = args.rt_priority is not None and args.rt_priority > 0
+    options = LoopOptions(
+        source=AssemblySource(args.scenario, args.weights, args.method, args.decomposition),
+        nonrt=args.nonrt or defaults.nonrt,
+        duration_s=args.duration,
+        rt_priority=args.rt_priority if fifo else None,
+        # a SCHED_FIFO thread must sleep: the kernel throttles RT threads that busy-wait at 95 % of a CPU
+        spin_s=0.0 if fifo or args.no_spin else defaults.spin_s,
+    )
+    loop = ControlLoop(options)
+    printed = 0
+    try:
+        loop.start()
+        print(
+            f"controller: {loop.assembly.spec.name} at {1 / loop.dt:.0f} Hz, non-RT side: {options.nonrt}, "
+            f"RT thread: {loop.rt_policy}; Ctrl-C stops",
+            flush=True,
+        )
+        while not loop.wait(0.25):
+            status = loop.status
+            if status is not None and status.ticks > printed:
+                printed = status.ticks
+                print(status.line(), flush=True)
+    except KeyboardInterrupt:
+        print("controller: Ctrl-C, stopping", flush=True)
+    finally:
+        loop.stop()
+    status = loop.status
+    if status is not None:
+        print(f"controller: stopped after {status.ticks} ticks; {status.line()}", flush=True)
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from controller.bench import FULL, QUICK, run_bench, write_bench
+
+    def progress(message: str) -> None:
+        print(f"bench: {message}", file=sys.stderr, flush=True)
+
+    bench, details = run_bench(QUICK if args.quick else FULL, progress=progress)
+    for path in write_bench(args.out, bench, details):
+        print(f"  wrote {path}")
+    rt, nonrt = bench["rt_ms"]["by_contacts"]["3"], bench["nonrt_ms"]["by_contacts"]["3"]
+    cod, inter = bench["cod_vs_svd"], bench["interactive"]
+    print(f"RT, paper-1 tasks, 3 contacts: p50 {rt['p50']:.3f} ms, p99 {rt['p99']:.3f} ms")
+    print(f"non-RT, paper-1 tasks, 3 contacts: p50 {nonrt['p50']:.3f} ms, p99 {nonrt['p99']:.3f} ms")
+    print(
+        f"COD vs SVD (SVD time / COD time): W {cod['w_ratio']:.2f}x, "
+        f"whole snapshot {cod['snapshot_ratio']:.2f}x"
+    )
+    print(
+        f"interactive {inter['duration_s']:g} s: {100 * inter['late_fraction']:.3f} % late, "
+        f"real-time factor {inter['real_time_factor']:.3f}, snapshot age p99 {inter['age_ticks_p99']:g} ticks"
+    )
+    return 0
 
 
 def _headless(args: argparse.Namespace) -> int:
@@ -63,6 +143,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "headless":
             return _headless(args)
+        if args.command == "controller":
+            return _controller(args)
+        if args.command == "bench":
+            return _bench(args)
         _parser().print_help()
         return 0
     except WbcError as exc:

@@ -69,9 +69,7 @@ def test_standing_contacts_in_mujoco(robot: RobotModel) -> None:
     for sole in ("lsole_box", "rsole_box"):
         assert abs(_geom_distance(sim.model, sim.data, sole, "floor")) <= 5e-4
     data = robot.pin_model.createData()
-    np.testing.assert_allclose(
-        sim.com(), pin.centerOfMass(robot.pin_model, data, sim.state().q), atol=1e-12
-    )
+    np.testing.assert_allclose(sim.com(), pin.centerOfMass(robot.pin_model, data, sim.state().q), atol=1e-12)
     if robot.scene != "wall":
         return
     assert abs(_geom_distance(sim.model, sim.data, "lpalm_plate", "wall")) <= 5e-4

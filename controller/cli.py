@@ -26,6 +26,12 @@ def _parser() -> argparse.ArgumentParser:
     h.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
     h.add_argument("--out", type=Path, help="output directory (summary.json, timeseries.npz, PNGs)")
     h.add_argument("--quiet", action="store_true", help="no progress output")
+    h.add_argument(
+        "--async",
+        dest="run_async",
+        choices=["fast", "paced"],
+        help="run the real RT thread and non-RT worker instead of lock-step: as fast as possible or at 1 kHz",
+    )
     c = sub.add_parser("controller", help="run sim + controller paced at wall-clock 1 kHz until Ctrl-C")
     c.add_argument("--scenario", default="paper-1", help="scenario name or path (default: paper-1)")
     c.add_argument("--duration", type=float, help="stop after this much simulated time [s] (default: never)")
@@ -119,7 +125,13 @@ def _headless(args: argparse.Namespace) -> int:
         snapshot_every=args.snapshot_every,
         decomposition=args.decomposition,
     )
-    result = run(options, None if args.quiet else print_progress)
+    progress = None if args.quiet else print_progress
+    if args.run_async is None:
+        result = run(options, progress)
+    else:
+        from controller.loop import run_async
+
+        result = run_async(options, paced=args.run_async == "paced", progress=progress)
     if not args.quiet:
         sys.stderr.write("\n")
     s = result.summary

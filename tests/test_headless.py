@@ -94,3 +94,12 @@ def test_unknown_weight_set_names_the_choices(capsys: pytest.CaptureFixture[str]
 def test_out_of_range_options_are_rejected(args: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["headless", "--scenario", "paper-1", "--quiet", *args]) == 2
     assert "must be" in capsys.readouterr().err
+
+
+def test_async_headless_runs_the_real_threads_and_says_so(tmp_path: Path) -> None:
+    assert main(["headless", "--scenario", "paper-3", "--duration", "0.3", "--async", "fast", "--quiet",
+                 "--out", str(tmp_path)]) == 0  # fmt: skip
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["snapshot_every"] == 0  # asynchronous: the age is whatever the non-RT side achieves
+    assert summary["fell"] is False and summary["qp"]["failures"] == 0
+    assert summary["timing_ms"]["age_ticks_p99"] >= 0

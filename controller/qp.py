@@ -20,6 +20,7 @@ F_c newtons away from its optimum (design.md §3).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -45,6 +46,7 @@ _SOLVED = (
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED,
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE,
 )
+_SOLVED_NAME = _SOLVED[0].name
 
 
 @dataclass(frozen=True)
@@ -291,7 +293,8 @@ class TaskOrientedQp:
             info = qp.results.info
         status = info.status
         x = qp.results.x
-        ok = (status == _SOLVED[0] or status == _SOLVED[1]) and bool(np.isfinite(x).all())
+        solved = status == _SOLVED[0]
+        ok = (solved or status == _SOLVED[1]) and math.isfinite(float(x.sum()))
         if ok:
             self._x_prev = x.copy()
         rho = self._x_prev
@@ -299,7 +302,8 @@ class TaskOrientedQp:
         wrench = self._e @ rho + f0
         xdd_opt = reference.copy()
         xdd_opt[self._amend] = rho[:n_a]
-        return QpResult(ok, status.name, int(info.iter_ext), rho, torque, wrench, xdd_opt)
+        name = _SOLVED_NAME if solved else status.name  # the enum's .name costs ~3 µs
+        return QpResult(ok, name, int(info.iter_ext), rho, torque, wrench, xdd_opt)
 
     @property
     def problem(self) -> QpProblem:

@@ -12,6 +12,7 @@ The non-RT side is :meth:`WholeBodyController.snapshot` (eq. 2–8, ``dynamics.p
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -102,6 +103,7 @@ class WholeBodyController:
         self.kin_rt = Kinematics(model)
         self.kin_nonrt = Kinematics(model)
         self.torque_limit = np.asarray(torque_limit, dtype=float)
+        self._neg_limit = -self.torque_limit
         self.qp = TaskOrientedQp(
             self.tasks,
             self.contacts,
@@ -125,6 +127,7 @@ class WholeBodyController:
     def set_torque_limit(self, torque_limit: Array) -> None:
         """Change the symmetric torque limits [N·m] (k,)."""
         self.torque_limit = np.asarray(torque_limit, dtype=float)
+        self._neg_limit = -self.torque_limit
         self.qp.set_torque_limits(-self.torque_limit, self.torque_limit)
 
     # ---- non-RT ---------------------------------------------------------------------------------------
@@ -169,8 +172,9 @@ class WholeBodyController:
         h = self.kin_rt.h
         drift = stack.drift - snap.j_phi @ h - snap.j_jbar_c @ a_c  # c_i, fresh every tick
         result = self.qp.solve(snap, reference, drift, h, a_c)
-        torque = np.clip(result.torque, -self.torque_limit, self.torque_limit)
-        if not np.all(np.isfinite(torque)):
+        torque = np.minimum(result.torque, self.torque_limit)  # np.clip costs ~3× more here
+        np.maximum(torque, self._neg_limit, out=torque)
+        if not math.isfinite(float(torque.sum())):  # a sum is finite iff every entry is
             torque = self._last_torque.copy()
         self._last_torque = torque
         return StepOutput(

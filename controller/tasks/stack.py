@@ -27,7 +27,7 @@ class _Step:
     task: int  # task index
     part_index: int  # index of the part within its task
     full: slice  # rows of this part within the task's full vector
-    rows: NDArray[np.intp]  # selected rows within this part
+    rows: NDArray[np.intp] | None  # selected rows within this part; None for all of them
     out: slice  # output rows in the stacked vector
 
 
@@ -51,7 +51,7 @@ class TaskStack:
                             ti,
                             pi,
                             slice(start, start + part.dim),
-                            np.asarray(rows, dtype=np.intp),
+                            None if rows == list(range(part.dim)) else np.asarray(rows, dtype=np.intp),
                             slice(out, out + len(rows)),
                         )
                     )
@@ -92,9 +92,15 @@ class TaskStack:
             value = part.value(kin)
             self._values[st.task][st.part_index] = value
             target = targets[st.task]
-            err[st.out] = part.error(target.values[st.part_index], value)[st.rows]
-            vel[st.out] = part.velocity(kin)[st.rows]
-            drift[st.out] = part.drift(kin)[st.rows]
+            rows = st.rows
+            if rows is None:  # all rows of the part: no fancy indexing (~1 µs each)
+                err[st.out] = part.error(target.values[st.part_index], value)
+                vel[st.out] = part.velocity(kin)
+                drift[st.out] = part.drift(kin)
+            else:
+                err[st.out] = part.error(target.values[st.part_index], value)[rows]
+                vel[st.out] = part.velocity(kin)[rows]
+                drift[st.out] = part.drift(kin)[rows]
         ref = self.reference
         np.multiply(self.kp, err, out=ref)
         ref += acc_d

@@ -84,9 +84,9 @@ class TaskStack:
         err, vel, drift = self.error, self.velocity, self.drift
         vel_d, acc_d = self._vel_d, self._acc_d
         for ti, target in enumerate(targets):
-            s, rows = self.slices[ti], self._rows[ti]
-            vel_d[s] = target.velocity[rows]
-            acc_d[s] = target.acceleration[rows]
+            s, task_rows = self.slices[ti], self._rows[ti]
+            vel_d[s] = target.velocity[task_rows]
+            acc_d[s] = target.acceleration[task_rows]
         for st in self.plan:
             part = st.part
             value = part.value(kin)

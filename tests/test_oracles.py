@@ -263,3 +263,42 @@ def test_pseudo_inverse_resolution_breaks_dynamic_consistency(robot, seed):
     del rng
     assert misses["dynamically_consistent"] < TOL
     assert misses["pseudo_inverse"] > 1e-3
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_force_task_applies_its_operational_force_dynamically_consistently(robot, seed):
+    """Remark 1: a force task (priority 1, right hand) commanded F gives Δẍ = M W⁺ Mᵀ ΔF, with M (the task's
+    response to unit joint torques) and W = S Φ Sᵀ both read off the KKT system, and the lower tasks cannot
+    change its acceleration."""
+    spec = [
+        ("rhand_force", "force", "rhand", ()),
+        ("com", "com", "", ()),
+        ("trunk_ori", "orientation", "trunk", ()),
+    ]
+    tasks, contacts = make_tasks(robot, spec), make_contacts(robot)
+    q, v = random_state(robot, seed)
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    rng = np.random.default_rng(700 + seed)
+    u = np.concatenate([rng.normal(0, 20.0, 3), rng.normal(0, 1.0, 6) - c[3:]])  # F [N]; ẍ* − c of the rest
+    f_rows = snap.task_slices[0]
+    base, _ = oracle.solve(torque_from(snap, u, np.zeros(18)))
+    x0 = task_acceleration(oracle, tasks[0], base)
+    # independent reference: M from unit torques through the KKT system, W from its inverse
+    zero_acc, _ = oracle.solve(np.zeros(robot.k))
+    m = np.column_stack(
+        [task_acceleration(oracle, tasks[0], oracle.solve(e)[0]) - task_acceleration(oracle, tasks[0], zero_acc)
+         for e in np.eye(robot.k)]
+    )  # fmt: skip
+    w = np.linalg.inv(oracle.kkt)[6 : robot.nv, 6 : robot.nv]
+    response = m @ np.linalg.pinv(w, rcond=1e-9, hermitian=True) @ m.T  # Λ⁻¹ of the force task
+    delta_f = rng.normal(0, 20.0, 3)
+    pushed = u.copy()
+    pushed[f_rows] += delta_f
+    qdd, _ = oracle.solve(torque_from(snap, pushed, np.zeros(18)))
+    np.testing.assert_allclose(task_acceleration(oracle, tasks[0], qdd) - x0, response @ delta_f, atol=1e-7)
+    lower = u.copy()
+    lower[3:] += rng.normal(0, 5.0, 6)
+    qdd, _ = oracle.solve(torque_from(snap, lower, np.zeros(18)))
+    np.testing.assert_allclose(task_acceleration(oracle, tasks[0], qdd), x0, atol=TOL)

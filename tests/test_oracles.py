@@ -287,7 +287,9 @@ def test_force_task_applies_its_operational_force_dynamically_consistently(robot
     x0 = task_acceleration(oracle, tasks[0], base)
     # independent reference: M from unit torques through the KKT system, W from its inverse
     free = task_acceleration(oracle, tasks[0], oracle.solve(np.zeros(robot.k))[0])
-    m = np.column_stack([task_acceleration(oracle, tasks[0], oracle.solve(e)[0]) - free for e in np.eye(robot.k)])
+    m = np.column_stack(
+        [task_acceleration(oracle, tasks[0], oracle.solve(e)[0]) - free for e in np.eye(robot.k)]
+    )
     w = np.linalg.inv(oracle.kkt)[6 : robot.nv, 6 : robot.nv]
     response = m @ np.linalg.pinv(w, rcond=1e-9, hermitian=True) @ m.T  # Λ⁻¹ of the force task
     delta_f = rng.normal(0, 20.0, 3)

@@ -12,20 +12,20 @@ Every problem is reported as one :class:`~controller.errors.ConfigError` naming 
 from __future__ import annotations
 
 import fnmatch
-import math
 import os
-import re
-import tomllib
-from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from functools import partial
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
 
 from controller.errors import ConfigError, WbcError
 from controller.linalg import DECOMPOSITIONS
 from controller.qp import WRENCH_COSTS
+from controller.toml_table import NAME_RE as _NAME_RE
+from controller.toml_table import Table as _Table
+from controller.toml_table import join_key as _join
+from controller.toml_table import listing as _listing
+from controller.toml_table import read_toml as _read_toml
 
 TASK_KINDS = ("com", "position", "orientation", "pose", "com_orientation", "posture", "force")
 #: Names of the rows of each kind's full task vector, in row order (posture rows are the actuated joints).
@@ -48,9 +48,6 @@ MOTION_SHAPES = ("updown", "ramp")
 METHODS = ("proposed", "pinv", "qp", "hqp")
 WEIGHT_MIN, WEIGHT_MAX = 1e-3, 1e12  # allowed diagonal values h of H_i = h·I
 IDENTICAL_WEIGHT = 1e7  # section IV-B-3: H_i = 10⁷·I for all tasks
-
-_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
-_MISSING: Any = object()
 
 
 @dataclass(frozen=True)
@@ -162,119 +159,6 @@ class ScenarioSpec:
         raise WbcError(f"unknown task {name!r}; tasks are: {', '.join(t.name for t in self.tasks)}")
 
 
-# ------------------------------------------------------------------------------------------ reader
-
-
-def _join(path: str, key: str) -> str:
-    shown = key if _NAME_RE.match(key) else f'"{key}"'
-    return f"{path}.{shown}" if path else shown
-
-
-def _listing(values: Iterable[str]) -> str:
-    return ", ".join(sorted(values)) or "(none)"
-
-
-class _Table:
-    """A TOML table with its file and key path, reading typed values or raising ConfigError."""
-
-    def __init__(self, data: Mapping[str, Any], source: str, path: str = "") -> None:
-        self.data, self.source, self.path = data, source, path
-
-    def error(self, key: str | None, message: str) -> ConfigError:
-        return ConfigError(self.source, self.path if key is None else _join(self.path, key), message)
-
-    def only(self, allowed: Collection[str], what: str = "key") -> None:
-        for key in self.data:
-            if key not in allowed:
-                raise self.error(key, f"unknown {what} {key!r}; allowed {what}s are: {_listing(allowed)}")
-
-    def _get(self, key: str, default: Any) -> Any:
-        if key in self.data:
-            return self.data[key]
-        if default is _MISSING:
-            raise self.error(key, "missing required key")
-        return default
-
-    def string(self, key: str, default: Any = _MISSING, allowed: Sequence[str] = ()) -> str:
-        value = self._get(key, default)
-        if not isinstance(value, str):
-            raise self.error(key, f"must be a string, got {value!r}")
-        if allowed and value not in allowed:
-            raise self.error(key, f"unknown value {value!r}; allowed values are: {', '.join(allowed)}")
-        return value
-
-    def name(self, key: str, default: Any = _MISSING) -> str:
-        value = self.string(key, default)
-        if not _NAME_RE.match(value):
-            raise self.error(key, f"{value!r} is not a name: use letters, digits, '_' or '-'")
-        return value
-
-    def boolean(self, key: str, default: Any = _MISSING) -> bool:
-        value = self._get(key, default)
-        if not isinstance(value, bool):
-            raise self.error(key, f"must be true or false, got {value!r}")
-        return value
-
-    def integer(self, key: str, default: Any = _MISSING, lo: int = 1) -> int:
-        value = self._get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"must be an integer, got {value!r}")
-        if value < lo:
-            raise self.error(key, f"must be ≥ {lo}, got {value}")
-        return value
-
-    def number(self, key: str, default: Any = _MISSING, **bounds: float) -> float:
-        return _number(self._get(key, default), partial(self.error, key), **bounds)
-
-    def optional_number(self, key: str, **bounds: float) -> float | None:
-        return None if key not in self.data else self.number(key, **bounds)
-
-    def interval(self, key: str, default: Any = _MISSING, **bounds: float) -> tuple[float, float]:
-        lo, hi = self.vector(key, 2, default, **bounds)
-        if not lo < hi:
-            raise self.error(key, f"must be [lo, hi] with lo < hi, got [{lo}, {hi}]")
-        return lo, hi
-
-    def vector(self, key: str, size: int, default: Any = _MISSING, **bounds: float) -> tuple[float, ...]:
-        value = self._get(key, default)
-        if not isinstance(value, list | tuple) or len(value) != size:
-            raise self.error(key, f"must be an array of {size} numbers, got {value!r}")
-        return tuple(_number(v, partial(self.error, f"{key}[{i}]"), **bounds) for i, v in enumerate(value))
-
-    def table(self, key: str) -> _Table:
-        value = self._get(key, {})
-        if not isinstance(value, dict):
-            raise self.error(key, f"must be a table, got {value!r}")
-        return _Table(value, self.source, _join(self.path, key))
-
-    def tables(self, key: str) -> list[_Table]:
-        value = self._get(key, [])
-        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            raise self.error(key, f"must be an array of tables ([[{key}]]), got {value!r}")
-        return [_Table(v, self.source, f"{_join(self.path, key)}[{i}]") for i, v in enumerate(value)]
-
-
-def _number(
-    value: Any,
-    error: Callable[[str], ConfigError],
-    gt: float = -math.inf,
-    ge: float = -math.inf,
-    lt: float = math.inf,
-    le: float = math.inf,
-) -> float:
-    """A finite float within the bounds (``gt`` < x, ``ge`` ≤ x, x < ``lt``, x ≤ ``le``), else ``error``."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise error(f"must be a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise error(f"must be a finite number, got {value!r}")
-    if not (gt < number and ge <= number and number < lt and number <= le):
-        lower = f"> {gt:g}" if gt > -math.inf else f"≥ {ge:g}" if ge > -math.inf else ""
-        upper = f"< {lt:g}" if lt < math.inf else f"≤ {le:g}" if le < math.inf else ""
-        raise error(f"must be {' and '.join(p for p in (lower, upper) if p)}, got {number:g}")
-    return number
-
-
 # ------------------------------------------------------------------------------------------ locations
 
 
@@ -296,17 +180,6 @@ def weight_file_names() -> list[str]:
 
 def _is_path(name_or_path: str) -> bool:
     return name_or_path.endswith(".toml") or os.sep in name_or_path or "/" in name_or_path
-
-
-def _read_toml(path: Path) -> _Table:
-    source = str(path)
-    try:
-        with path.open("rb") as file:
-            return _Table(tomllib.load(file), source)
-    except FileNotFoundError:
-        raise ConfigError(source, "", "no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(source, "", f"invalid TOML: {exc}") from None
 
 
 # ------------------------------------------------------------------------------------------ weights

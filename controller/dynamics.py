@@ -158,6 +158,7 @@ def compute_snapshot(
         w,
         [t.is_force for t in tasks],
         decomposition,
+        scales=_free_inverse_inertia_traces(j_all, a_inv, slices),
     )
     k = w.shape[0]
     t_tasks = np.hstack(maps.t_maps) if tasks else np.zeros((k, 0))
@@ -188,3 +189,11 @@ def compute_snapshot(
         w_rank=fac.rank,
         compute_ns=time.perf_counter_ns() - start,
     )
+
+
+def _free_inverse_inertia_traces(j_all: Array, a_inv: Array, slices: tuple[slice, ...]) -> list[float]:
+    """tr(J_i A⁻¹ J_iᵀ) per task: the size of its inverse inertia without contacts or higher tasks."""
+    if not slices:
+        return []
+    rows = np.einsum("ij,ij->i", j_all @ a_inv, j_all)
+    return np.add.reduceat(rows, [s.start for s in slices]).tolist()

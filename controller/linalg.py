@@ -178,11 +178,22 @@ def rank_revealing(
     raise WbcError(f"unknown decomposition {decomposition!r}; allowed: {', '.join(DECOMPOSITIONS)}")
 
 
-def spd_inverse(m: Array, decomposition: Decomposition = "cod", rcond: float = 1e-10) -> tuple[Array, bool]:
+def spd_inverse(
+    m: Array, decomposition: Decomposition = "cod", rcond: float = 1e-10, scale: float | None = None
+) -> tuple[Array, bool]:
     """Inverse of a symmetric positive semi-definite matrix, pseudo-inverse when it is singular.
 
     Cholesky is tried first (the common, well-conditioned case, e.g. Λ_{i|p}⁻¹ of a feasible task); when
     the matrix is rank deficient (a conflicting task, scenario #3) the rank-revealing pseudo-inverse is used.
+
+    Args:
+        m: the matrix (d × d).
+        decomposition: factorisation of the rank-deficient case.
+        rcond: relative threshold of the rank decisions.
+        scale: the size ``m`` would have if nothing were removed from it (e.g. the trace of the unprojected
+            Λ_i⁻¹); when its own largest diagonal entry is below ``rcond · scale`` it is treated as zero. The
+            relative test alone cannot see a matrix that is uniformly tiny: a task completely blocked by its
+            contacts or by higher tasks has Λ_{i|p}⁻¹ ~ 1e-31 and would be inverted to ~1e31.
 
     Returns:
         (inverse, full_rank): the (pseudo-)inverse and whether Cholesky succeeded with a good pivot ratio.
@@ -190,6 +201,8 @@ def spd_inverse(m: Array, decomposition: Decomposition = "cod", rcond: float = 1
     d = m.shape[0]
     if d == 0:
         return np.zeros((0, 0)), True
+    if scale is not None and np.diagonal(m).max() <= rcond * scale:
+        return np.zeros((d, d)), False
     c, info = lapack.dpotrf(m, lower=False, clean=False)
     if info == 0:
         diag = np.diagonal(c)

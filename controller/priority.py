@@ -47,6 +47,7 @@ def priority_maps(
     w: Array,
     is_force: Sequence[bool],
     decomposition: Decomposition = "cod",
+    scales: Sequence[float] | None = None,
 ) -> PriorityMaps:
     """Run the recursion.
 
@@ -56,6 +57,8 @@ def priority_maps(
         w: W = S Φ Sᵀ (k × k).
         is_force: per task, whether it is a force-level task.
         decomposition: for the pseudo-inverse of a rank-deficient Λ_{i|p}⁻¹.
+        scales: per task, the size of its unconstrained inverse inertia tr(J_i A⁻¹ J_iᵀ): a Λ_{i|p}⁻¹ far
+            below it belongs to a task that contacts or higher tasks block entirely, and gets a zero map.
     """
     k = w.shape[0]
     n_t = np.eye(k)  # Ñ_{p(i)}ᵀ
@@ -67,7 +70,7 @@ def priority_maps(
     for i, (m_i, jt_i, force) in enumerate(zip(m_list, jt_list, is_force, strict=True)):
         jtp_t = n_t @ jt_i.T  # J̃_{i|p}ᵀ (k × d)
         w_jtp_t = w @ jtp_t
-        lam, full = spd_inverse(jtp_t.T @ w_jtp_t, decomposition)
+        lam, full = spd_inverse(jtp_t.T @ w_jtp_t, decomposition, scale=None if scales is None else scales[i])
         k_i = jtp_t @ lam
         if i < last:  # no task below the last one needs its null space
             n_t = n_t - k_i @ w_jtp_t.T  # K_i J̃_{i|p} W  (W symmetric)

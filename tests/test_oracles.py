@@ -301,3 +301,26 @@ def test_force_task_applies_its_operational_force_dynamically_consistently(robot
     lower[3:] += rng.normal(0, 5.0, 6)
     qdd, _ = oracle.solve(torque_from(snap, lower, np.zeros(18)))
     np.testing.assert_allclose(task_acceleration(oracle, tasks[0], qdd), x0, atol=TOL)
+
+
+def test_a_task_blocked_by_its_contact_gets_no_torque_and_the_others_stay_exact(robot):
+    """A position task on a contact frame (the left sole) can do nothing: Λ_{i|p}⁻¹ ≈ 0 must give a zero map
+    (not a 1e31 gain), and the other tasks keep meeting their references in the KKT oracle."""
+    spec = [
+        ("com", "com", "", ()),
+        ("lsole_pos", "position", "lsole", ()),
+        ("trunk_ori", "orientation", "trunk", ()),
+    ]
+    tasks, contacts = make_tasks(robot, spec), make_contacts(robot, ("lsole", "rsole"))
+    q, v = random_state(robot, 11)
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    assert snap.task_full_rank == (True, False, True)
+    blocked = snap.task_slices[1]
+    assert np.abs(snap.t_tasks[:, blocked]).max() < 1e-6
+    c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
+    xdd = np.random.default_rng(12).normal(0, 1.0, c.size)
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    qdd, _ = oracle.solve(torque_from(snap, xdd - c, np.zeros(12)))
+    for i in (0, 2):
+        s = snap.task_slices[i]
+        np.testing.assert_allclose(task_acceleration(oracle, tasks[i], qdd), xdd[s], atol=TOL)

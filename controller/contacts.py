@@ -88,12 +88,18 @@ class PlaneContact:
         return c, d
 
 
-def cop(wrench: Array) -> tuple[float, float]:
-    """Centre of pressure (x, y) [m] of a contact wrench in its frame: (−m_y / f_z, m_x / f_z)."""
-    fz = wrench[2]
-    if abs(fz) < 1e-9:
-        return float("nan"), float("nan")
-    return float(-wrench[4] / fz), float(wrench[3] / fz)
+def cop(wrenches: Array) -> tuple[Array, Array]:
+    """Centre of pressure (x, y) [m] of contact wrenches (..., 6) in their frame: (−m_y / f_z, m_x / f_z).
+
+    NaN where the contact does not press (f_z ≥ 0): a CoP is only defined under a pushing contact.
+    """
+    fz = wrenches[..., 2]
+    pressing = fz < -1e-6
+    safe = np.where(pressing, fz, 1.0)
+    return (
+        np.where(pressing, -wrenches[..., 4] / safe, np.nan),
+        np.where(pressing, wrenches[..., 3] / safe, np.nan),
+    )
 
 
 def grasp_map(placements: list[pin.SE3]) -> Array:

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-from controller.contacts import PlaneContact
+from controller.contacts import PlaneContact, cop
 
 Array = NDArray[np.float64]
 
@@ -82,9 +82,7 @@ def constraints(
         fz_m, fz_p = meas[:, 6 * j + 2], pred[:, 6 * j + 2]
         (line,) = axes[1].plot(t, fz_m, lw=1, label=f"{c.name} measured")
         axes[1].plot(t, fz_p, lw=0.8, ls=":", color=line.get_color(), label=f"{c.name} predicted")
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cop_x = -meas[:, 6 * j + 4] / fz_m
-            cop_y = meas[:, 6 * j + 3] / fz_m
+        cop_x, cop_y = cop(meas[:, 6 * j : 6 * j + 6])
         axes[2].plot(t, cop_x, lw=1, color=line.get_color(), label=c.name)
         axes[2].axhline(c.cop_x[0], color=line.get_color(), ls="--", lw=0.7)
         axes[2].axhline(c.cop_x[1], color=line.get_color(), ls="--", lw=0.7)

@@ -150,7 +150,7 @@ class TaskOrientedQp:
         #: Factor applied to every weight before solving (see COST_SCALE_MAX).
         self.cost_scale = 1.0
         self._snapshot: DynamicsSnapshot | None = None
-        self._weights_key: tuple[float, ...] | None = None
+        self._weights_changed = True  # H depends on the weights: rebuild the matrices at the next solve
         self._weights = np.ones(start)
         self._contact_weight = 1.0
         self._x_prev = np.zeros(self.n_var)
@@ -181,7 +181,7 @@ class TaskOrientedQp:
         )
         self._weights = per_row if per_row.size else np.zeros(0)
         self._contact_weight = float(contact_weight)
-        self._weights_key = None  # force a matrix update
+        self._weights_changed = True
 
     def set_torque_limits(self, lower: Array, upper: Array) -> None:
         """Replace Γ_min, Γ_max [N·m] (k,)."""
@@ -230,7 +230,7 @@ class TaskOrientedQp:
             c[n_cc + k :] = 0.0
             c[n_cc + k + np.arange(self._limit_rows.size), self._limit_rows] = 1.0
         self._snapshot = snap
-        self._weights_key = (self._contact_weight,)
+        self._weights_changed = False
 
     # ---- per-tick -------------------------------------------------------------------------------
     def solve(
@@ -250,7 +250,7 @@ class TaskOrientedQp:
             h: b + g (n,) (fresh this tick).
             contact_drift: J̇_c q̇ (c,) (fresh this tick).
         """
-        new_matrices = snap is not self._snapshot or self._weights_key is None
+        new_matrices = snap is not self._snapshot or self._weights_changed
         if new_matrices:
             self._update_matrices(snap)
         n_a, n_cc, k = self._amend.size, self._cc.shape[0], self._t_rho.shape[0]

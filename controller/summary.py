@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from controller.contacts import PlaneContact
+from controller.contacts import PlaneContact, cop
 
 Array = NDArray[np.float64]
 
@@ -54,9 +54,7 @@ def contact_figures(wrench: Array, contacts: Sequence[PlaneContact]) -> dict:
         w = wrench[:, 6 * j : 6 * j + 6]
         w = w[np.all(np.isfinite(w), axis=1)]
         fz = w[:, 2]
-        pressing = fz < -1e-6
-        cop_x = np.where(pressing, -w[:, 4] / np.where(pressing, fz, 1.0), np.nan)
-        cop_y = np.where(pressing, w[:, 3] / np.where(pressing, fz, 1.0), np.nan)
+        cop_x, cop_y = cop(w)
         friction = np.hypot(w[:, 0], w[:, 1]) / np.maximum(np.abs(fz), 1e-9)
         rows, bound = c.rows()
         excess = w @ rows.T - bound

@@ -2,7 +2,7 @@
 
 A scenario's motions (``trajectory.py``) are offsets on a task's selected rows. Position rows add to the
 held position; orientation rows rotate the held orientation about world axes (R_d = exp(δ) R₀); joint
-rows add to the held joint angles. Live commands (the Zenoh issue) replace the held value of a task.
+rows add to the held joint angles.
 """
 
 from __future__ import annotations
@@ -33,10 +33,6 @@ class TargetGenerator:
     def hold(self, targets: Sequence[TaskTarget]) -> None:
         """Hold every task at these targets (its measured values, at start and after a reset)."""
         self.base = list(targets)
-
-    def set_base(self, index: int, target: TaskTarget) -> None:
-        """Replace the held target of task ``index`` (a live command)."""
-        self.base[index] = target
 
     def at(self, t: float) -> list[TaskTarget]:
         """The targets at time t [s] since the scenario started."""

@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from controller.contacts import ROWS_PER_CONTACT, PlaneContact, stacked_rows
+from controller.contacts import PlaneContact, stacked_rows
 from controller.dynamics import DynamicsSnapshot, compute_snapshot
 from controller.kinematics import Kinematics
 from controller.linalg import Decomposition
@@ -194,4 +194,4 @@ class WholeBodyController:
         )
 
 
-__all__ = ["ROWS_PER_CONTACT", "ControllerSettings", "StepOutput", "WholeBodyController"]
+__all__ = ["ControllerSettings", "StepOutput", "WholeBodyController"]

@@ -29,7 +29,7 @@ import pinocchio as pin
 from controller import bench_configs as configs
 from controller.assembly import Assembly
 from controller.bench_shadow import Timings, shadow
-from controller.control_loop import ControlLoop
+from controller.control_loop import run_metered
 from controller.errors import WbcError
 from controller.linalg import Decomposition, rank_revealing
 from controller.loop_options import LoopOptions
@@ -93,11 +93,7 @@ def _factorisation(w: np.ndarray, reps: int, expected_rank: int) -> dict[str, fl
 
 
 def _interactive(seconds: float, options: LoopOptions) -> tuple[dict[str, Any], dict[str, Any]]:
-    meter = LoadMeter()
-    with ControlLoop(options) as loop:
-        meter.start()
-        loop.wait()
-        meter.stop()
+    loop, meter = run_metered(options)
     status = loop.status
     assert status is not None
     arrays = loop.ring.arrays()

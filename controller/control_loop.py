@@ -21,6 +21,7 @@ import time
 from controller.dynamics import DynamicsSnapshot
 from controller.errors import WbcError
 from controller.loop_options import Command, LoopContext, LoopError, LoopOptions, TickHook, TickInfo
+from controller.machine import LoadMeter
 from controller.nonrt import NonRtThread
 from controller.nonrt_process import NonRtProcess
 from controller.pacing import Pacer
@@ -248,3 +249,16 @@ class ControlLoop:
             rejected_commands=self._rejected,
             last_rejection=self._last_rejection,
         )
+
+
+def run_metered(options: LoopOptions) -> tuple[ControlLoop, LoadMeter]:
+    """Run a loop to its end while metering the machine's load from other processes (benchmarks).
+
+    Returns the finished loop (``status``, ``ring``, ``dt``, ``rt_policy``) and the load meter.
+    """
+    meter = LoadMeter()
+    with ControlLoop(options) as loop:
+        meter.start()
+        loop.wait()
+        meter.stop()
+    return loop, meter

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from controller.control_loop import ControlLoop
+from controller.control_loop import run_metered
 from controller.loop_options import LoopOptions
-from controller.machine import LoadMeter, machine_info
+from controller.machine import machine_info
 from controller.source import AssemblySource
 from controller.timing import percentile
 
@@ -46,12 +46,8 @@ STRATEGIES: dict[str, dict[str, Any]] = {
 def measure(source: AssemblySource, seconds: float, **fields: Any) -> dict[str, float]:
     """One paced run; figures over every tick after the first 0.5 s (warm-up)."""
     options = LoopOptions(source=source, paced=True, duration_s=seconds, **{**_BASE, **fields})
-    meter = LoadMeter()
-    with ControlLoop(options) as loop:
-        meter.start()
-        loop.wait()
-        meter.stop()
-        status = loop.status
+    loop, meter = run_metered(options)
+    status = loop.status
     assert status is not None
     arrays = loop.ring.arrays()
     skip = round(0.5 / loop.dt)

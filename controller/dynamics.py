@@ -60,6 +60,8 @@ class DynamicsSnapshot:
         task_full_rank: per task, False when it conflicts with the higher ones.
         w_rank: rank of W (n − c expected).
         compute_ns: wall time of the computation [ns].
+        qp_terms: the QP's weight-independent matrices at this snapshot (``qp_terms.QpTerms``), added
+            on the non-RT side by ``WholeBodyController.snapshot``; () when not computed.
     """
 
     tick: int
@@ -77,6 +79,7 @@ class DynamicsSnapshot:
     task_full_rank: tuple[bool, ...]
     w_rank: int
     compute_ns: int
+    qp_terms: tuple[Array, ...] = ()
 
 
 def task_slices(tasks: Sequence[Task]) -> tuple[slice, ...]:

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from controller.contacts import PlaneContact, stacked_rows, tangential_selection
 from controller.dynamics import DynamicsSnapshot
+from controller.qp_terms import QpTerms, qp_terms
 from controller.tasks.task import Task
 
 Array = NDArray[np.float64]
@@ -172,6 +173,9 @@ class TaskOrientedQp:
         self._c = np.zeros((self.n_in, self.n_var))
         self._a = np.zeros((self.n_eq, self.n_var))
         self._hw = np.zeros((self._amend.size, self._amend.size))
+        self._h_weights = np.eye(self.n_var)
+        self._hf = 1.0
+        self._has_force_task = bool(self._force_rows.any())
 
     # ---- configuration -------------------------------------------------------------------------
     def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
@@ -189,10 +193,16 @@ class TaskOrientedQp:
         self.tau_hi = np.asarray(upper, dtype=float)
 
     # ---- per-snapshot ----------------------------------------------------------------------------
-    def _update_matrices(self, snap: DynamicsSnapshot) -> None:
-        t_amend = snap.t_tasks[:, self._amend]
-        self._t_rho = np.hstack([t_amend, snap.t_w])
-        self._e = snap.jbar_c_t_s @ self._t_rho  # E = J̄_cᵀ Sᵀ T  (c × n_var)
+    def terms(self, snap: DynamicsSnapshot) -> QpTerms:
+        """The weight-independent matrices of ``snap`` (computed with the snapshot, on the non-RT side)."""
+        return qp_terms(snap, self._amend, self._cc, self._pf)
+
+    def _update_weights(self, snap: DynamicsSnapshot) -> None:
+        """The weight part of the cost: H_w = diag(h_i) (+ h_{m+1} S_fᵀS_f for the literal cost), −H ẍ*.
+
+        Only when the weights change — or with every snapshot when a force task's Λ_{i|p}⁻ᵀ H_i Λ_{i|p}⁻¹
+        (Remark 1) makes it depend on the configuration.
+        """
         n_a = self._amend.size
         # Scale the whole cost so that its largest weight is at most COST_SCALE_MAX (same minimiser).
         largest = max([self._contact_weight, *self._weights[self._amend].tolist()])
@@ -203,34 +213,43 @@ class TaskOrientedQp:
                 if t.is_force and t.amend:
                     pos = np.searchsorted(self._amend, np.arange(s.start, s.stop))
                     lam_inv = np.linalg.pinv(lam)
-                    hw[np.ix_(pos, pos)] = lam_inv.T @ hw[np.ix_(pos, pos)] @ lam_inv
+                    block = lam_inv.T @ hw[np.ix_(pos, pos)] @ lam_inv
+                    hw[np.ix_(pos, pos)] = 0.5 * (block + block.T)
         self._hw = hw
         self._g_reference = np.zeros((self.n_var, self.n_task_rows))
         self._g_reference[:n_a, self._amend] = -hw
         h = np.zeros((self.n_var, self.n_var))
         h[:n_a, :n_a] = hw
-        hf = self.cost_scale * self._contact_weight
+        self._hf = self.cost_scale * self._contact_weight
+        if self.n_c and self.wrench_cost != "resulting":
+            h[n_a:, n_a:] += self._hf * self._pf
+        self._h_weights = h
+        self._weights_changed = False
+
+    def _update_matrices(self, snap: DynamicsSnapshot) -> None:
+        """Adopt a new snapshot (or new weights): H, the contact rows and T, E of the affine maps."""
+        terms = QpTerms(*snap.qp_terms) if snap.qp_terms else self.terms(snap)
+        if self._weights_changed or self._has_force_task:
+            self._update_weights(snap)
+        self._t_rho = terms.t_rho
+        self._e = terms.e  # E = J̄_cᵀ Sᵀ T  (c × n_var)
         self._g_wrench = None
+        h = self._h_weights
         if self.n_c:
             if self.wrench_cost == "resulting":
-                pe = self._pf @ self._e
-                h += hf * (self._e.T @ pe)
-                self._g_wrench = hf * pe.T  # g += h_{m+1} Eᵀ S_fᵀ S_f f₀
-            else:
-                h[n_a:, n_a:] += hf * self._pf
-            self._a = np.zeros((6, self.n_var))
-            self._a[:, n_a:] = snap.grasp
-        self._h = 0.5 * (h + h.T)
+                h = h + self._hf * terms.epe  # both exactly symmetric
+                self._g_wrench = self._hf * terms.pe.T  # g += h_{m+1} Eᵀ S_fᵀ S_f f₀
+            self._a[:, self._amend.size :] = snap.grasp
+        self._h = h
         n_cc = self._cc.shape[0]
         c = self._c
-        c[:n_cc] = self._cc @ self._e
+        c[:n_cc] = terms.c_contact
         k = self._t_rho.shape[0]
         c[n_cc : n_cc + k] = self._t_rho
         if self._limit_rows.size:
             c[n_cc + k :] = 0.0
             c[n_cc + k + np.arange(self._limit_rows.size), self._limit_rows] = 1.0
         self._snapshot = snap
-        self._weights_changed = False
 
     # ---- per-tick -------------------------------------------------------------------------------
     def solve(

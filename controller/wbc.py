@@ -12,6 +12,7 @@ The non-RT side is :meth:`WholeBodyController.snapshot` (eq. 2–8, ``dynamics.p
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -132,11 +133,16 @@ class WholeBodyController:
 
     # ---- non-RT ---------------------------------------------------------------------------------------
     def snapshot(self, q: Array, tick: int = 0) -> DynamicsSnapshot:
-        """The contact-constrained dynamics parameters at q (the non-RT thread's work)."""
+        """The contact-constrained dynamics parameters at q with the QP's weight-independent matrices
+        (``qp_terms.py``): the non-RT thread's work."""
         s = self.settings
-        return compute_snapshot(
+        snap = compute_snapshot(
             self.kin_nonrt, q, self.tasks, self.contacts, tick, s.decomposition, s.resolution
         )
+        start = time.perf_counter_ns()
+        terms = self.qp.terms(snap)  # the QP's per-snapshot products, off the RT tick
+        spent = time.perf_counter_ns() - start
+        return dataclasses.replace(snap, qp_terms=tuple(terms), compute_ns=snap.compute_ns + spent)
 
     # ---- RT ---------------------------------------------------------------------------------------
     def measure(self, q: Array, v: Array) -> None:

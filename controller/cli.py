@@ -24,6 +24,17 @@ def _parser() -> argparse.ArgumentParser:
     h.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
     h.add_argument("--snapshot-every", type=int, help="non-RT snapshot refresh period [ticks]")
     h.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
+    h.add_argument(
+        "--pipelined",
+        action=argparse.BooleanOptionalAction,
+        help="use each snapshot N ticks after its state, computed by a worker process on the other core "
+        "(deterministic; default: the scenario's [controller] pipelined)",
+    )
+    h.add_argument(
+        "--in-process",
+        action="store_true",
+        help="with --pipelined: compute the snapshots in this process (the same numbers, slower)",
+    )
     h.add_argument("--out", type=Path, help="output directory (summary.json, timeseries.npz, PNGs)")
     h.add_argument("--quiet", action="store_true", help="no progress output")
     h.add_argument(
@@ -124,6 +135,8 @@ def _headless(args: argparse.Namespace) -> int:
         duration=args.duration,
         snapshot_every=args.snapshot_every,
         decomposition=args.decomposition,
+        pipelined=args.pipelined,
+        snapshot_worker=not args.in_process,
     )
     progress = None if args.quiet else print_progress
     if args.run_async is None:

@@ -1,8 +1,9 @@
 """Headless lock-step runs: MuJoCo + the controller, the dynamics snapshot refreshed every N ticks.
 
-Deterministic (no threads): the non-RT update is computed synchronously every ``snapshot_every`` ticks
-from the state of that tick, so the RT tick sees a snapshot that is 0 … N − 1 ticks old, as it would
-with a non-RT thread that takes N ticks per update (design.md §6).
+Deterministic: the snapshot schedule (``lockstep.py``) is fixed by N = ``snapshot_every`` — synchronous
+(age 0 … N − 1, computed in this process) or pipelined (age N … 2N − 1, computed by a worker process on the
+other core while this one runs the RT ticks, as the non-RT thread of Fig. 1 would; bit for bit the same as
+computing that schedule in-process).
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ import numpy as np
 from controller import figures, summary
 from controller.assembly import Assembly, assemble, load_spec
 from controller.errors import WbcError
+from controller.lockstep import LockstepSnapshots
 from controller.recorder import Recorder
 from controller.sim import Sim
+from controller.source import AssemblySource
 
 #: A fall: the CoM dropped by more than this from its initial height [m].
 FALL_DROP_M = 0.15
@@ -38,6 +41,8 @@ class RunOptions:
     duration: float | None = None
     snapshot_every: int | None = None
     decomposition: str | None = None
+    pipelined: bool | None = None
+    snapshot_worker: bool = True
 
 
 @dataclass
@@ -57,6 +62,7 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     if not (duration > 0 and math.isfinite(duration)):
         raise WbcError(f"--duration must be a positive number of seconds, got {duration}")
     every = spec.controller.snapshot_every if options.snapshot_every is None else options.snapshot_every
+    pipelined = spec.controller.pipelined if options.pipelined is None else options.pipelined
     if every < 1:
         raise WbcError(f"--snapshot-every must be ≥ 1 tick, got {every}")
     sim = Sim(robot, joint_damping=spec.sim.joint_damping)
@@ -64,22 +70,50 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     dt = float(robot.mj_model.opt.timestep)
     n = round(duration / dt)
     ctl = asm.controller
-    frames = [c.frame for c in asm.contacts]
     rec = Recorder(n, asm.tasks, robot.k, 6 * len(asm.contacts))
     state = sim.state()
     asm.targets.hold(ctl.hold_targets(state.q, state.v))
     com0 = ctl.kin_rt.com()[2]
     com_index = next((i for i, t in enumerate(asm.tasks) if t.kind in ("com", "com_orientation")), None)
     fell = False
-    snap = None
-    wall_start = time.perf_counter()
-    last_report = wall_start
+    worker = None
+    if pipelined and options.snapshot_worker:
+        worker = AssemblySource(options.scenario, options.weights, options.method, options.decomposition)
+    snapshots = LockstepSnapshots(ctl, every, pipelined, worker)
+    try:
+        snapshots.start(state.q)  # the worker's start-up (~1–3 s of imports) is not simulation time
+        wall_start = time.perf_counter()
+        fell = _loop(asm, sim, snapshots, rec, n, com_index, com0, progress, duration)
+    finally:
+        snapshots.close()
+    wall = time.perf_counter() - wall_start
+    if progress is not None:
+        progress(duration if not fell else rec.arrays()["t"][-1], duration)
+    result = make_summary(asm, rec, duration, wall, fell, every, dt)
+    result["pipelined"] = pipelined
+    result["snapshot_worker"] = worker is not None
+    result["worker_wait_s"] = snapshots.waited_s
+    return RunResult(asm, rec, result)
+
+
+def _loop(
+    asm: Assembly,
+    sim: Sim,
+    snapshots: LockstepSnapshots,
+    rec: Recorder,
+    n: int,
+    com_index: int | None,
+    com0: float,
+    progress: Callable[[float, float], None] | None,
+    duration: float,
+) -> bool:
+    """Run ``n`` lock-step ticks; True if the robot fell."""
+    ctl = asm.controller
+    frames = [c.frame for c in asm.contacts]
+    last_report = time.perf_counter()
     for tick in range(n):
         state = sim.state()
-        nonrt_ms = float("nan")
-        if snap is None or tick % every == 0:
-            snap = ctl.snapshot(state.q, tick)
-            nonrt_ms = snap.compute_ns * 1e-6
+        snap, nonrt_ms = snapshots.at(tick, state.q)
         targets = asm.targets.at(state.t)
         out = ctl.step(state.q, state.v, targets, snap)
         sim.apply(out.torque)
@@ -90,16 +124,12 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
         com_target = targets[com_index].values[0] if com_index is not None else None
         rec.record(state.t, out, meas, com, com_target, nonrt_ms, tick - snap.tick)
         if not np.isfinite(com).all() or com[2] < com0 - FALL_DROP_M:
-            fell = True
-            break
+            return True
         now = time.perf_counter()
         if progress is not None and now - last_report > 0.5:
             progress(state.t, duration)
             last_report = now
-    wall = time.perf_counter() - wall_start
-    if progress is not None:
-        progress(duration if not fell else rec.arrays()["t"][-1], duration)
-    return RunResult(asm, rec, make_summary(asm, rec, duration, wall, fell, every, dt))
+    return False
 
 
 def make_summary(

@@ -118,6 +118,7 @@ class ControllerSpec:
     kp: float = 100.0  # [1/s²] default task gain (section IV)
     kv: float = 20.0  # [1/s] default task gain (section IV)
     snapshot_every: int = 1  # [ticks] lock-step refresh period of the dynamics snapshot
+    pipelined: bool = False  # lock-step: use each snapshot N ticks after its state (lockstep.py)
     wrench_cost: str = "resulting"  # one of WRENCH_COSTS (design.md §3, "Cost term m+1")
     decomposition: str = "cod"  # one of DECOMPOSITIONS
     qp_eps_abs: float = 1e-6  # proxsuite absolute tolerance
@@ -462,6 +463,7 @@ def _controller(table: _Table) -> ControllerSpec:
         kp=table.number("kp", d.kp, ge=0.0),
         kv=table.number("kv", d.kv, ge=0.0),
         snapshot_every=table.integer("snapshot_every", d.snapshot_every),
+        pipelined=table.boolean("pipelined", d.pipelined),
         wrench_cost=table.string("wrench_cost", d.wrench_cost, WRENCH_COSTS),
         decomposition=table.string("decomposition", d.decomposition, DECOMPOSITIONS),
         qp_eps_abs=table.number("qp_eps_abs", d.qp_eps_abs, gt=0.0),

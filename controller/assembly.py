@@ -11,15 +11,18 @@ import numpy as np
 
 from controller.contacts import PlaneContact
 from controller.errors import ConfigError
+from controller.methods import MethodError, MultiMethodController
 from controller.model import RobotModel, load_robot
 from controller.scenario import ScenarioSpec, WeightSet, load_scenario, load_weights
 from controller.targets import TargetGenerator
 from controller.tasks import Task, build_task
-from controller.wbc import ControllerSettings, WholeBodyController
+from controller.wbc import ControllerSettings
 
-#: Controller methods; the baselines of section V arrive with the comparison issue.
-METHODS_AVAILABLE: tuple[str, ...] = ("proposed", "pinv")
-_RESOLUTION = {"proposed": "dynamically_consistent", "pinv": "pseudo_inverse"}
+#: Controller methods (``methods.py``): the proposed one and the comparison controllers of section V.
+METHODS_AVAILABLE: tuple[str, ...] = ("proposed", "pinv", "qp", "hqp")
+#: The weight set the joint-space baselines use when the scenario has it and no weights are given (the
+#: paper's 10⁹, 10⁶, 10³, 1 of section V-A for scenario #3).
+BASELINE_WEIGHTS = "qp"
 
 
 @dataclass
@@ -33,8 +36,19 @@ class Assembly:
     tasks: tuple[Task, ...]
     contacts: tuple[PlaneContact, ...]
     torque_limit: np.ndarray
-    controller: WholeBodyController
+    controller: MultiMethodController
     targets: TargetGenerator
+
+    def set_method(self, name: str) -> None:
+        """Switch the controller's method between two ticks (e.g. from a loop Command on the RT thread).
+
+        Raises:
+            MethodError: (a WbcError) for an unknown method, naming the methods.
+        """
+        if name not in METHODS_AVAILABLE:
+            raise MethodError(f"unknown method {name!r}; methods are: {', '.join(METHODS_AVAILABLE)}")
+        self.controller.set_method(name)
+        self.method = name
 
 
 def load_spec(scenario: str) -> tuple[ScenarioSpec, RobotModel]:
@@ -58,7 +72,8 @@ def assemble(
         spec: the validated scenario.
         robot: its robot (scene ``spec.scene``).
         weights: weight set name or file (default: the scenario's ``default_weights``).
-        method: controller method (default: the scenario's ``[controller].method``).
+        method: controller method (default: the scenario's ``[controller].method``). Without ``weights``,
+            qp and hqp use the scenario's weight set "qp" if it has one (:data:`BASELINE_WEIGHTS`).
         decomposition: "cod" or "svd" (default: the scenario's).
     """
     method = method or spec.controller.method
@@ -68,7 +83,12 @@ def assemble(
             "controller.method",
             f"method {method!r} is not available; methods are: {', '.join(METHODS_AVAILABLE)}",
         )
-    weight_set = load_weights(weights or spec.default_weights, spec)
+    baseline_set = load_weights(
+        weights or (BASELINE_WEIGHTS if BASELINE_WEIGHTS in spec.weight_sets else spec.default_weights), spec
+    )
+    weight_set = (
+        baseline_set if method in ("qp", "hqp") else load_weights(weights or spec.default_weights, spec)
+    )
     tasks = tuple(
         build_task(
             name=t.name,
@@ -95,20 +115,26 @@ def assemble(
     ctl = spec.controller
     settings = ControllerSettings(
         decomposition=decomposition or ctl.decomposition,  # type: ignore[arg-type]
-        resolution=_RESOLUTION[method],
+        resolution="dynamically_consistent",
         wrench_cost=ctl.wrench_cost,
         qp_eps_abs=ctl.qp_eps_abs,
         qp_max_iter=ctl.qp_max_iter,
     )
-    controller = WholeBodyController(
-        robot.pin_model,
-        tasks,
-        contacts,
-        limit,
-        [weight_set.tasks[t.name] for t in tasks],
-        weight_set.contact,
-        settings,
-    )
+    ordered = sorted(tasks, key=lambda t: t.priority)  # the controller's order
+    try:
+        controller = MultiMethodController(
+            robot.pin_model,
+            tasks,
+            contacts,
+            limit,
+            [weight_set.tasks[t.name] for t in ordered],
+            weight_set.contact,
+            settings,
+            method,
+            ([baseline_set.tasks[t.name] for t in ordered], baseline_set.contact),
+        )
+    except MethodError as exc:
+        raise ConfigError(spec.source, "controller.method", str(exc)) from exc
     return Assembly(
         spec=replace(spec),
         robot=robot,

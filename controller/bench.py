@@ -10,7 +10,12 @@ QP iterations, RT times with and without a fresh snapshot, machine load during e
 - ``cod_vs_svd`` — the rank-revealing factorisation of W from a real snapshot (5 tasks, both feet),
   COD and SVD calls interleaved, and the whole snapshot of that configuration with COD and with SVD at the
   same states; ratio = SVD time / COD time;
+- ``table3`` — RT time per tick (median) of the ``by_tasks`` configurations with the proposed method, the HQP
+  and the weighted QP (``controller/baselines``), all timed in that same shadowed run, interleaved: the
+  proposed tick reads the snapshot of the non-RT side, the baselines compute A, J and solve on the tick;
 - ``interactive`` — the paced 1 kHz controller (paper-1, the non-RT side live) for 60 s (``--quick``: 5 s).
+
+``--method`` chooses the method of the ``rt_ms``/``nonrt_ms`` and ``interactive`` sections (default proposed).
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ def _describe(asm: Assembly, t: Timings) -> dict[str, Any]:
         "task_dof": sum(task.dim for task in asm.tasks if task.kind != "posture"),
         "contacts": [f"{c.name}@{c.frame}" for c in asm.contacts],
         "contact_dof": 6 * len(asm.contacts),
+        "method": asm.method,
         "qp_variables": asm.controller.qp.n_var,
         "qp_iterations_p50": float(np.median(t.qp_iterations)),
         "qp_failures": t.qp_failures,
@@ -153,7 +159,10 @@ QUICK = BenchSizes(ticks=400, warmup=100, reps=500, interactive_s=5.0)
 
 
 def run_bench(
-    sizes: BenchSizes = FULL, interactive: LoopOptions | None = None, progress: Progress = print
+    sizes: BenchSizes = FULL,
+    interactive: LoopOptions | None = None,
+    progress: Progress = print,
+    method: str = "proposed",
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run every section; return (bench.json, bench_details.json) contents.
 
@@ -161,9 +170,13 @@ def run_bench(
         sizes: :data:`FULL` (≥ 1000 samples per figure, 60 s interactive) or :data:`QUICK`.
         interactive: Loop options of the interactive section (default: ``LoopOptions()``, paper-1).
         progress: Receives one line per section.
+        method: Method of the rt_ms/nonrt_ms and interactive sections (Table 3 always times all of them).
     """
     ticks, warmup, reps, seconds = sizes.ticks, sizes.warmup, sizes.reps, sizes.interactive_s
     interactive = dataclasses.replace(interactive or LoopOptions(), duration_s=seconds, paced=True)
+    interactive = dataclasses.replace(
+        interactive, source=dataclasses.replace(interactive.source, method=method)
+    )
     details: dict[str, Any] = {
         "ticks": ticks,
         "warmup_ticks": warmup,
@@ -173,7 +186,7 @@ def run_bench(
 
     progress(f"by_contacts: {len(configs.BY_CONTACTS)} configurations × {ticks} ticks")
     specs, wall = configs.by_contacts_specs()
-    variants = {k: configs.build(s, wall) for k, s in specs.items()}
+    variants = {k: configs.build(s, wall, method=method) for k, s in specs.items()}
     meter = LoadMeter()
     meter.start()
     contacts_t, _ = shadow(configs.build(specs["3"], wall), wall, variants, ticks, warmup)
@@ -181,20 +194,32 @@ def run_bench(
     details["by_contacts"] = {k: _describe(variants[k], t) for k, t in contacts_t.items()}
     details["by_contacts_load"] = _load(meter)
 
-    progress(f"by_tasks: {len(configs.TABLE3_TASKS)} configurations + an SVD twin × {ticks} ticks")
+    progress(
+        f"by_tasks + Table 3: {len(configs.TABLE3_TASKS)} configurations × {len(configs.TABLE3_METHODS)} "
+        f"methods + an SVD twin × {ticks} ticks"
+    )
     tspecs, driver, floor = configs.by_tasks_specs()
-    tvariants = {k: configs.build(s, floor) for k, s in tspecs.items()}
-    svd_twin = configs.build(tspecs["5"], floor, decomposition="svd")
+    timed = (*configs.TABLE3_METHODS, *(() if method in configs.TABLE3_METHODS else (method,)))
+    tvariants = {f"{k}/{m}": configs.build(s, floor, method=m) for k, s in tspecs.items() for m in timed}
+    svd_twin = configs.build(tspecs["5"], floor, decomposition="svd", method=method)
     meter.start()
-    tasks_t, q_last = shadow(
-        configs.build(driver, floor), floor, tvariants, ticks, warmup, twins={"5": svd_twin}
+    all_t, q_last = shadow(
+        configs.build(driver, floor), floor, tvariants, ticks, warmup, twins={f"5/{method}": svd_twin}
     )
     meter.stop()
-    details["by_tasks"] = {k: _describe(tvariants[k], t) for k, t in tasks_t.items()}
+    tasks_t = {k: all_t[f"{k}/{method}"] for k in tspecs}
+    table3 = {
+        k: {f"{m}_ms": _ms(all_t[f"{k}/{m}"].rt_ns, 50) for m in configs.TABLE3_METHODS} for k in tspecs
+    }
+    details["table3"] = {
+        k: {m: _describe(tvariants[f"{k}/{m}"], all_t[f"{k}/{m}"]) for m in configs.TABLE3_METHODS}
+        for k in tspecs
+    }
+    details["by_tasks"] = {k: _describe(tvariants[f"{k}/{method}"], t) for k, t in tasks_t.items()}
     details["by_tasks_load"] = _load(meter)
 
     progress(f"COD vs SVD of W: {reps} calls each, interleaved")
-    five = tvariants["5"]
+    five = tvariants[f"5/{method}"]
     snap = five.controller.snapshot(q_last, 0)
     w = w_matrix(five, q_last)
     cod_vs_svd = _factorisation(w, reps, snap.w_rank)
@@ -208,7 +233,7 @@ def run_bench(
 
     progress(f"interactive: paced 1 kHz for {seconds:g} s ({interactive.nonrt} non-RT side)")
     figures, details["interactive"] = _interactive(seconds, interactive)
-    bench = {
+    bench: dict[str, Any] = {
         "machine": machine_info(),
         "rt_ms": {
             "by_contacts": {k: _p50_p99(t.rt_ns) for k, t in contacts_t.items()},
@@ -219,7 +244,9 @@ def run_bench(
             "by_tasks": {k: _p50_p99(t.nonrt_ns) for k, t in tasks_t.items()},
         },
         "cod_vs_svd": cod_vs_svd,
+        "table3": table3,
         "interactive": figures,
+        "method": method,
     }
     bench["machine"].pop("load_avg_1min", None)
     details["machine_load_avg_1min"] = machine_info()["load_avg_1min"]
@@ -227,12 +254,13 @@ def run_bench(
 
 
 def write_bench(out: Path, bench: dict[str, Any], details: dict[str, Any]) -> list[Path]:
-    """Write bench.json, bench_details.json and fig14.png into ``out``."""
-    from controller.bench_figure import fig14
+    """Write bench.json, bench_details.json, fig14.png and table3.png into ``out``."""
+    from controller.bench_figure import fig14, table3_figure
 
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "bench.json", out / "bench_details.json", out / "fig14.png"]
+    paths = [out / "bench.json", out / "bench_details.json", out / "fig14.png", out / "table3.png"]
     paths[0].write_text(json.dumps(bench, indent=2) + "\n")
     paths[1].write_text(json.dumps(details, indent=2, default=str) + "\n")
     fig14(bench, details, paths[2])
+    table3_figure(bench, details, paths[3])
     return paths

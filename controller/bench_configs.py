@@ -8,7 +8,8 @@
   touching, because the benchmark times the computation at the robot's real (standing/moving) states.
 - ``by_tasks`` (floor scene, both soles, c = 12): 1 to 5 prioritised tasks with 3, 6, 12, 18, 20 task DoF
   as Table 3 — CoM (3); + trunk orientation (3); + right-hand pose (6); + left-hand pose (6); + torso
-  roll/yaw (2). No posture task: Table 3 counts prioritised tasks only.
+  roll/yaw (2). No posture task: Table 3 counts prioritised tasks only. Table 3 times these with the
+  proposed method, the weighted QP and the HQP side by side (:data:`TABLE3_METHODS`).
 
 Each configuration is a :class:`~controller.scenario.ScenarioSpec` derived from paper-1 with its own
 priority weights, assembled like any scenario.
@@ -41,6 +42,8 @@ TABLE3_TASKS: tuple[TaskSpec, ...] = (
     TaskSpec("lhand_pose", "pose", "lhand", _POSE, 4),
     TaskSpec("torso_ori", "orientation", "torso", (0, 2), 5),  # roll, yaw
 )
+#: Methods of Table 3, timed side by side (the paper compares HQP with the proposed method; we add the QP).
+TABLE3_METHODS: tuple[str, ...] = ("proposed", "hqp", "qp")
 #: Motion starts are moved to this time so that the measured ticks include paper-1's CoM and hand moves [s].
 MOTION_START_S = 0.2
 
@@ -105,6 +108,8 @@ def by_tasks_specs() -> tuple[dict[str, ScenarioSpec], ScenarioSpec, RobotModel]
     return specs, driver, robot
 
 
-def build(spec: ScenarioSpec, robot: RobotModel, decomposition: str | None = None) -> Assembly:
-    """Assemble one configuration."""
-    return assemble(spec, robot, decomposition=decomposition)
+def build(
+    spec: ScenarioSpec, robot: RobotModel, decomposition: str | None = None, method: str | None = None
+) -> Assembly:
+    """Assemble one configuration (with ``method``, default: proposed)."""
+    return assemble(spec, robot, method=method, decomposition=decomposition)

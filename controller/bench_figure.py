@@ -55,3 +55,29 @@ def fig14(bench: dict[str, Any], details: dict[str, Any], path: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def table3_figure(bench: dict[str, Any], details: dict[str, Any], path: Path) -> Path:
+    """Table 3 as bars: RT time per tick (median) against the number of tasks, one bar per method."""
+    table = bench["table3"]
+    keys = list(table)
+    methods = [name[: -len("_ms")] for name in table[keys[0]]]
+    x = np.arange(len(keys))
+    width = 0.8 / len(methods)
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for i, method in enumerate(methods):
+        values = [table[k][f"{method}_ms"] for k in keys]
+        bars = ax.bar(x + (i - (len(methods) - 1) / 2) * width, values, width, label=method, alpha=0.85)
+        ax.bar_label(bars, fmt="%.2f", fontsize=7)
+    ax.axhline(RT_PERIOD_MS, color="tab:red", linestyle="--", linewidth=1, label="RT period (1 ms)")
+    dof = [details["by_tasks"][k]["task_dof"] for k in keys]
+    ax.set_xticks(x, [f"{k}\n({d} DoF)" for k, d in zip(keys, dof, strict=True)])
+    ax.set_xlabel("number of prioritised tasks (double support, c = 12)")
+    ax.set_ylabel("RT time per tick, median [ms]")
+    ax.set_title("Table 3: the same tasks, one run, methods interleaved")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,7 +1,8 @@
 """``wbc-studio``: the command line of WBC Studio.
 
 Subcommands: ``headless`` (a scenario without a browser), ``controller`` (sim + control paced at 1 kHz
-until Ctrl-C, a status line per second), ``bench`` (the computation-cost benchmark). The studio itself (bare
+until Ctrl-C, a status line per second), ``bench`` (the computation-cost benchmark), ``compare`` (one
+scenario with several methods, overlay figures and a table). The studio itself (bare
 command), ``server``, ``probe``, ``send`` and ``echo`` arrive with their issues.
 """
 
@@ -13,6 +14,13 @@ from pathlib import Path
 
 from controller.errors import WbcError
 
+#: ``--method`` values (``controller.assembly.METHODS_AVAILABLE``; spelled out here to keep start-up light).
+_METHODS = ["proposed", "pinv", "qp", "hqp"]
+_METHOD_HELP = (
+    "controller method: proposed (the paper, default), pinv (pseudo-inverse J̃, IV-A-3), "
+    "qp (weighted QP-WBC, V-A), hqp (one QP per priority level, V-B)"
+)
+
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="wbc-studio", description=__doc__.splitlines()[0])
@@ -20,7 +28,7 @@ def _parser() -> argparse.ArgumentParser:
     h = sub.add_parser("headless", help="simulate a scenario without a browser and write results")
     h.add_argument("--scenario", required=True, help="scenario name (config/scenarios/NAME.toml) or path")
     h.add_argument("--weights", help="weight set name (priority, identical, …) or path to a weight file")
-    h.add_argument("--method", help="controller method: proposed (default) or pinv")
+    h.add_argument("--method", choices=_METHODS, help=_METHOD_HELP)
     h.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
     h.add_argument("--snapshot-every", type=int, help="non-RT snapshot refresh period [ticks]")
     h.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
@@ -47,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--scenario", default="paper-1", help="scenario name or path (default: paper-1)")
     c.add_argument("--duration", type=float, help="stop after this much simulated time [s] (default: never)")
     c.add_argument("--weights", help="weight set name or path")
-    c.add_argument("--method", help="controller method: proposed (default) or pinv")
+    c.add_argument("--method", choices=_METHODS, help=_METHOD_HELP)
     c.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
     c.add_argument("--nonrt", choices=["process", "thread"], help="non-RT carrier (default: process)")
     c.add_argument(
@@ -59,6 +67,19 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="computation-cost benchmark (paper IV-D, Fig. 14): DIR/bench.json + PNG")
     b.add_argument("--out", type=Path, required=True, help="output directory")
     b.add_argument("--quick", action="store_true", help="short run (~20 s): fewer ticks, 5 s interactive")
+    b.add_argument(
+        "--method", choices=_METHODS, default="proposed", help=_METHOD_HELP + "; Table 3 times all of them"
+    )
+    m = sub.add_parser("compare", help="one scenario with several methods: overlay figures and a table")
+    m.add_argument("--scenario", required=True, help="scenario name or path")
+    m.add_argument(
+        "--methods", default="proposed,qp,hqp", help="comma-separated methods (default: proposed,qp,hqp)"
+    )
+    m.add_argument("--weights", help="weight set for every method (default: each method's own)")
+    m.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
+    m.add_argument(
+        "--out", type=Path, default=Path("runs/compare"), help="output directory (default: runs/compare)"
+    )
     return p
 
 
@@ -107,7 +128,7 @@ def _bench(args: argparse.Namespace) -> int:
     def progress(message: str) -> None:
         print(f"bench: {message}", file=sys.stderr, flush=True)
 
-    bench, details = run_bench(QUICK if args.quick else FULL, progress=progress)
+    bench, details = run_bench(QUICK if args.quick else FULL, progress=progress, method=args.method)
     for path in write_bench(args.out, bench, details):
         print(f"  wrote {path}")
     rt, nonrt = bench["rt_ms"]["by_contacts"]["3"], bench["nonrt_ms"]["by_contacts"]["3"]
@@ -123,6 +144,21 @@ def _bench(args: argparse.Namespace) -> int:
         f"real-time factor {inter['real_time_factor']:.3f}, snapshot age p99 {inter['age_ticks_p99']:g} ticks"
     )
     return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from controller.compare import parse_methods, run_all, write_compare
+    from controller.headless import RunOptions
+
+    methods = parse_methods(args.methods)
+    options = RunOptions(scenario=args.scenario, weights=args.weights, duration=args.duration)
+    results = run_all(
+        options, methods, progress=lambda m: print(f"compare: {m}", file=sys.stderr, flush=True)
+    )
+    for path in write_compare(results, args.out):
+        print(f"  wrote {path}")
+    print((args.out / "compare.md").read_text())
+    return 1 if any(r.summary["fell"] for r in results.values()) else 0
 
 
 def _headless(args: argparse.Namespace) -> int:
@@ -172,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
             return _controller(args)
         if args.command == "bench":
             return _bench(args)
+        if args.command == "compare":
+            return _compare(args)
         _parser().print_help()
         return 0
     except WbcError as exc:

@@ -83,7 +83,7 @@ class ControlLoop:
                 self._saved_interval = sys.getswitchinterval()
                 sys.setswitchinterval(o.switch_interval_s)
         else:
-            self._nonrt = NonRtProcess(o.source, first, o.nonrt_delay_s, o.nonrt_nice)
+            self._nonrt = NonRtProcess(o.source, first, o.nonrt_delay_s, o.nonrt_nice, ctl.method_index)
         try:
             self._nonrt.start()
         except BaseException:
@@ -194,7 +194,7 @@ class ControlLoop:
                 if not commands.empty():
                     self._drain()
                 state = sim.state()
-                nonrt.post_state(tick, state.q)
+                nonrt.post_state(tick, state.q, ctl.method_index)
                 if (tick - adopted_at >= every and start - due <= adopt_ns) or tick - snap.tick >= max_age:
                     snap = pending if prefetch else nonrt.latest()
                     if snap is not previous:

@@ -5,7 +5,8 @@ Two levels are computed on demand:
 * :meth:`Kinematics.update_motion` (RT thread, every tick): frame placements, velocities and the drift
   accelerations at q̈ = 0 (J̇ q̇), the CoM with its velocity and drift, and h = b + g (eq. 1).
 * :meth:`Kinematics.update_dynamics` (non-RT thread): the inverse joint-space inertia A⁻¹, all joint
-  Jacobians and the CoM Jacobian, from which task and contact Jacobians are read.
+  Jacobians and the CoM Jacobian, from which task and contact Jacobians are read;
+  :meth:`Kinematics.update_joint_space` gives A instead of A⁻¹ (the joint-space baselines, RT thread).
 
 Frames: task Jacobians are LOCAL_WORLD_ALIGNED (linear rows = world velocity of the frame origin, angular
 rows = world angular velocity), so their drift is the *classical* acceleration (design.md §3). Contact
@@ -103,6 +104,20 @@ class Kinematics:
         pin.updateFramePlacements(model, data)
         pin.jacobianCenterOfMass(model, data, False)
         return a_inv
+
+    def update_joint_space(self, q: Array) -> Array:
+        """Compute the joint Jacobians, the CoM Jacobian and the joint-space inertia A (n × n, returned) at q.
+
+        The joint-space baselines (``controller/baselines``) need A itself, not A⁻¹: Pinocchio's CRBA, which
+        fills the upper triangle.
+        """
+        model, data = self.model, self.data
+        a = pin.crba(model, data, q)
+        a = np.triu(a) + np.triu(a, 1).T
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pin.jacobianCenterOfMass(model, data, False)
+        return a
 
     def com_jacobian(self) -> Array:
         """CoM Jacobian (3 × n) after :meth:`update_dynamics`."""

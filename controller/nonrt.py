@@ -92,8 +92,11 @@ class NonRtThread:
         """The thread's OS id (for scheduling), 0 before start."""
         return (self._thread.native_id or 0) if self._thread is not None else 0
 
-    def post_state(self, tick: int, q: Array) -> None:
-        """RT side: the newest configuration (nq,) at ``tick``; ``q`` must not be modified afterwards."""
+    def post_state(self, tick: int, q: Array, method: int = 0) -> None:
+        """RT side: the newest configuration (nq,) at ``tick``; ``q`` must not be modified afterwards.
+
+        ``method`` is ignored: the thread shares the controller, whose snapshot follows its active method.
+        """
         self._state.publish((tick, q))
 
     def latest(self) -> DynamicsSnapshot:

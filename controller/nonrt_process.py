@@ -2,7 +2,8 @@
 
 Three shared-memory segments, all created (and unlinked) by the RT process:
 
-- *state*: a seqlock over [tick, q (nq)] — the RT side writes it every tick;
+- *state*: a seqlock over [tick, method, q (nq)] — the RT side writes it every tick (the method index into
+  ``scenario.METHODS``: the snapshot follows a live method switch, e.g. to ``pinv``);
 - *snapshot*: a seqlock over a flattened ``DynamicsSnapshot`` (``snapshot_codec.py``) — the worker writes;
 - *control*: flags (stop, ready, failed) and the worker's error text — no locks, single writer per flag.
 
@@ -26,6 +27,7 @@ from numpy.typing import NDArray
 from controller.dynamics import DynamicsSnapshot
 from controller.exchange import SeqlockBuffer
 from controller.nonrt import IDLE_POLL_S, NonRtError
+from controller.scenario import METHODS
 from controller.scheduling import renice
 from controller.snapshot_codec import SnapshotChannel, SnapshotCodec
 from controller.source import AssemblySource
@@ -93,13 +95,13 @@ def worker_main(
     state = snapshots = None
     try:
         parent = int(control.flags[_PARENT])
-        state = SeqlockBuffer.attach(names[0], 1 + nq)
+        state = SeqlockBuffer.attach(names[0], 2 + nq)
         snapshots = SeqlockBuffer.attach(names[1], snapshot_size)
         ctl = source.build().controller
-        latest = np.empty(1 + nq)
+        latest = np.empty(2 + nq)
         while state.read(latest) is None:
             time.sleep(IDLE_POLL_S)
-        first = ctl.snapshot(latest[1:].copy(), int(latest[0]))
+        first = ctl.snapshot(latest[2:].copy(), int(latest[0]), METHODS[int(latest[1])])
         codec = SnapshotCodec(first)
         if codec.size != snapshot_size:
             raise NonRtError(f"worker snapshot layout has {codec.size} values, the RT side {snapshot_size}")
@@ -115,7 +117,7 @@ def worker_main(
                 time.sleep(IDLE_POLL_S)
                 continue
             last = int(latest[0])
-            snap = ctl.snapshot(latest[1:].copy(), last)
+            snap = ctl.snapshot(latest[2:].copy(), last, METHODS[int(latest[1])])
             if delay_s > 0:
                 _pause(control, delay_s)
             channel.publish(snap)
@@ -132,7 +134,12 @@ class NonRtProcess:
     """The non-RT loop in a spawned worker process, exchanging through shared-memory seqlocks."""
 
     def __init__(
-        self, source: AssemblySource, first: DynamicsSnapshot, delay_s: float = 0.0, nice: int = 0
+        self,
+        source: AssemblySource,
+        first: DynamicsSnapshot,
+        delay_s: float = 0.0,
+        nice: int = 0,
+        method: int = 0,
     ) -> None:
         """Args:
         source: Builds the same controller in the worker as in the RT process.
@@ -140,16 +147,18 @@ class NonRtProcess:
             first one arrives, and it fixes the shared layout.
         delay_s: Extra sleep after each computation [s] (emulates a slower non-RT computer).
         nice: Nice value of the worker process, −20…19 (best effort: :attr:`nice_note` says if refused).
+        method: Index of the method at start into ``scenario.METHODS`` (its snapshot comes first).
         """
         self._source = source
         self._first = first
         self._current = first
         self._delay_s = delay_s
         self._nice = nice
+        self._method = method
         self.nice_note = ""
         self._codec = SnapshotCodec(first)
         self._nq = first.q.size
-        self._state_vec = np.empty(1 + self._nq)
+        self._state_vec = np.empty(2 + self._nq)
         self._process: mp.process.BaseProcess | None = None
         self._buffers: list[SeqlockBuffer] = []
         self._control: _Control | None = None
@@ -161,12 +170,12 @@ class NonRtProcess:
         Raises:
             NonRtError: If the worker fails or is not ready within ``timeout_s`` [s].
         """
-        state = SeqlockBuffer.create(1 + self._nq)
+        state = SeqlockBuffer.create(2 + self._nq)
         snapshots = SeqlockBuffer.create(self._codec.size)
         self._buffers = [state, snapshots]
         self._control = control = _Control.create()
         self._channel = SnapshotChannel(snapshots, self._codec)
-        self.post_state(self._first.tick, self._first.q)
+        self.post_state(self._first.tick, self._first.q, self._method)
         names = (state.name, snapshots.name, control.shm.name)
         context = mp.get_context("spawn")
         process = context.Process(
@@ -195,11 +204,13 @@ class NonRtProcess:
         """The worker's process id (for scheduling), 0 before start."""
         return (self._process.pid or 0) if self._process is not None else 0
 
-    def post_state(self, tick: int, q: Array) -> None:
-        """RT side: publish the newest configuration (nq,) at ``tick`` (never blocks)."""
+    def post_state(self, tick: int, q: Array, method: int = 0) -> None:
+        """RT side: publish the newest configuration (nq,) at ``tick`` and the active method's index into
+        ``scenario.METHODS``, whose snapshot the worker computes (never blocks)."""
         vec = self._state_vec
         vec[0] = tick
-        vec[1:] = q
+        vec[1] = method
+        vec[2:] = q
         self._buffers[0].write(vec)
 
     def latest(self) -> DynamicsSnapshot:

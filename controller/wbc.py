@@ -132,12 +132,12 @@ class WholeBodyController:
         self.qp.set_torque_limits(-self.torque_limit, self.torque_limit)
 
     # ---- non-RT ---------------------------------------------------------------------------------------
-    def snapshot(self, q: Array, tick: int = 0) -> DynamicsSnapshot:
+    def snapshot(self, q: Array, tick: int = 0, resolution: str | None = None) -> DynamicsSnapshot:
         """The contact-constrained dynamics parameters at q with the QP's weight-independent matrices
-        (``qp_terms.py``): the non-RT thread's work."""
+        (``qp_terms.py``): the non-RT thread's work. ``resolution`` overrides the settings' (pinv)."""
         s = self.settings
         snap = compute_snapshot(
-            self.kin_nonrt, q, self.tasks, self.contacts, tick, s.decomposition, s.resolution
+            self.kin_nonrt, q, self.tasks, self.contacts, tick, s.decomposition, resolution or s.resolution
         )
         start = time.perf_counter_ns()
         terms = self.qp.terms(snap)  # the QP's per-snapshot products, off the RT tick

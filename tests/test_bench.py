@@ -46,7 +46,11 @@ def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> Non
     bench, details = run_bench(TINY, interactive, progress=lambda _: None)
     paths = write_bench(tmp_path, bench, details)
     written = json.loads((tmp_path / "bench.json").read_text())
-    assert set(written) == {"machine", "rt_ms", "nonrt_ms", "cod_vs_svd", "interactive"}
+    assert set(written) == {"machine", "rt_ms", "nonrt_ms", "cod_vs_svd", "table3", "interactive", "method"}
+    assert written["method"] == "proposed"
+    assert list(written["table3"]) == ["1", "2", "3", "4", "5"]
+    for row in written["table3"].values():
+        assert set(row) == {"proposed_ms", "hqp_ms", "qp_ms"} and all(v > 0 for v in row.values())
     for block, keys in KEYS.items():
         assert set(written[block]) == keys, block
     for kind in ("rt_ms", "nonrt_ms"):
@@ -59,6 +63,7 @@ def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> Non
     assert all(math.isfinite(v) and v > 0 for v in written["cod_vs_svd"].values())
     assert written["interactive"]["ticks"] == 500
     assert paths[2].stat().st_size > 10_000  # a PNG with two panels
+    assert paths[3].name == "table3.png" and paths[3].stat().st_size > 10_000
 
 
 def test_cli_controller_prints_a_status_line_and_stops(capsys: pytest.CaptureFixture[str]) -> None:

@@ -130,11 +130,7 @@ class MultiMethodController(WholeBodyController):
     # ---- non-RT -------------------------------------------------------------------------------------
     def snapshot(self, q: Array, tick: int = 0, method: str | None = None) -> DynamicsSnapshot:
         """The snapshot for ``method`` (default: the active one) at q (the non-RT thread's work)."""
-        s = self.settings
-        resolution = RESOLUTION[method or self.method]
-        return compute_snapshot(
-            self.kin_nonrt, q, self.tasks, self.contacts, tick, s.decomposition, resolution
-        )
+        return super().snapshot(q, tick, RESOLUTION[method or self.method])
 
     # ---- RT -----------------------------------------------------------------------------------------
     def step(

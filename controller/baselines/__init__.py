@@ -11,6 +11,12 @@ allocated once, warm-started) and the tick of ``base.py``.
 
 from controller.baselines.base import JointSpaceController
 from controller.baselines.hqp import HierarchicalQpController
-from controller.baselines.weighted_qp import TORQUE_WEIGHT, WeightedQpController
+from controller.baselines.weighted_qp import ACCELERATION_WEIGHT, TORQUE_WEIGHT, WeightedQpController
 
-__all__ = ["TORQUE_WEIGHT", "HierarchicalQpController", "JointSpaceController", "WeightedQpController"]
+__all__ = [
+    "ACCELERATION_WEIGHT",
+    "TORQUE_WEIGHT",
+    "HierarchicalQpController",
+    "JointSpaceController",
+    "WeightedQpController",
+]

@@ -8,17 +8,18 @@ eliminated (``terms.py``). Level ℓ = 1 … L (tasks grouped by priority) solve
                J_j q̈ = J_j q̈^(j)  for every task j of the levels above   ← their optima, frozen
                eq. 15 and the torque limits (the same inequality set at every level)
 
-and a last level L + 1 picks, among the optima of all levels, the least tangential contact wrench and torque
-(½ w_f ‖S_f F_c‖² + ½ w_Γ ‖Γ‖², as the weighted QP's X_2, X_3). A lower level can never move a higher
-one, even when it is infeasible or the inequalities bind. w̄_i are the weight set's weights normalised per
-level (they only matter between tasks of one priority).
+and a last level L + 1 picks, among the optima of all levels, the least tangential contact wrench, torque and
+acceleration (½ w_f ‖S_f F_c‖² + ½ w_Γ ‖Γ‖² + ½ w_q̈ ‖q̈‖², as the weighted QP's X_2, X_3 and damping).
+A lower level can never move a higher one, even when it is infeasible or the inequalities bind. w̄_i are
+the weight set's weights normalised per level (they only matter between tasks of one priority).
 
-Efficiency, for a fair comparison (Table 3): every level's proxsuite QP is allocated once and started from
-the optimum of the level above (feasible for it) with its multipliers; Γ is eliminated; the equality and
-inequality blocks are computed once per tick and shared by all levels (only the frozen task rows and the
-cost differ). The frozen optima enter as equality constraints rather than a null-space basis: a basis per
-level would cost one QR/SVD per level per tick, and proxsuite's augmented Lagrangian takes the consistent,
-possibly redundant rows of a conflicting task as they are.
+Efficiency, for a fair comparison (Table 3): Γ is eliminated, then eq. 1 and the contact constraint too
+(y = y₀ + Z z, one QR per tick shared by all levels, ``terms.py``), so every level solves over z (k = 28
+variables); the inequality rows over z are computed once per tick and shared; every level's proxsuite QP is
+allocated once and started from the optimum of the level above (feasible for it) with its multipliers, the
+first from the last tick's optimum. The frozen optima enter as equality constraints rather than a further
+null-space basis per level (one more QR per level per tick); proxsuite's augmented Lagrangian takes the
+consistent, possibly redundant rows of a conflicting task as they are.
 """
 
 from __future__ import annotations
@@ -31,23 +32,19 @@ from numpy.typing import NDArray
 
 from controller.baselines.base import JointSpaceController
 from controller.baselines.dense_qp import DenseQp, Solution
-from controller.baselines.weighted_qp import TORQUE_WEIGHT
+from controller.baselines.weighted_qp import ACCELERATION_WEIGHT, TORQUE_WEIGHT
 from controller.wbc import WholeBodyController
 
 Array = NDArray[np.float64]
 
 
 class _Level:
-    """One priority level: its task rows, the frozen rows above it, and its QP."""
+    """One priority level: its task rows, the frozen rows above it, and its QP over z."""
 
-    def __init__(self, rows: slice, n_eq0: int, n_var: int, n_in: int, eps_abs: float, max_iter: int) -> None:
+    def __init__(self, rows: slice, n_z: int, n_in: int, eps_abs: float, max_iter: int) -> None:
         self.rows = rows  # this level's rows in the stacked task vector (empty for the last level)
         self.above = rows.start  # frozen task rows above this level
-        self.a = np.zeros((n_eq0 + self.above, n_var))
-        self.b = np.zeros(n_eq0 + self.above)
-        self.h = np.zeros((n_var, n_var))
-        self.g = np.zeros(n_var)
-        self.qp = DenseQp(n_var, n_eq0 + self.above, n_in, eps_abs, max_iter)
+        self.qp = DenseQp(n_z, self.above, n_in, eps_abs, max_iter)
 
 
 class HierarchicalQpController(JointSpaceController):
@@ -70,10 +67,11 @@ class HierarchicalQpController(JointSpaceController):
         starts = [0, *np.cumsum(dims, dtype=int).tolist()]
         total = starts[-1]
         self.levels = [
-            _Level(slice(a, b), t.n_eq, t.n_var, t.n_in, s.qp_eps_abs, s.qp_max_iter)
+            _Level(slice(a, b), t.n_z, t.n_in, s.qp_eps_abs, s.qp_max_iter)
             for a, b in itertools.pairwise(starts)
         ]
-        self.levels.append(_Level(slice(total, total), t.n_eq, t.n_var, t.n_in, s.qp_eps_abs, s.qp_max_iter))
+        self.levels.append(_Level(slice(total, total), t.n_z, t.n_in, s.qp_eps_abs, s.qp_max_iter))
+        self._y = np.zeros(t.n_var)
         self._frozen = np.zeros(total)  # J_j q̈^(j) over all task rows
         self.set_weights(task_weights, contact_weight)
 
@@ -89,48 +87,45 @@ class HierarchicalQpController(JointSpaceController):
         self._w_f = float(contact_weight)
 
     def solve(self, reference: Array, drift: Array) -> Solution:
-        """The levels in order, each with the optima of the levels above frozen."""
-        t, n, n_eq0 = self.terms, self.n, self.terms.n_eq
-        target = reference - drift  # J_i q̈ must equal ẍ_i* − J̇_i q̇
-        frozen = self._frozen
+        """The levels in order, each with the optima of the levels above frozen (over z, y = y₀ + Z z)."""
+        t, n = self.terms, self.n
+        target = reference - drift - t.task_offset  # J_i Z_q̈ z must equal ẍ_i* − J̇_i q̇ − J_i y₀,q̈
+        jz = t.task_jacobian_z
+        frozen = self._frozen  # J_i Z_q̈ z^(i) of the levels done
         ok, iterations, status = True, 0, ""
-        x = self.levels[-1].qp.x
-        previous: DenseQp | None = None
+        z = t.project(self._y)  # the last optimum in this tick's coordinates
+        start = (z, np.zeros(0), self.levels[0].qp.z)
         for level in self.levels:
-            a, b, h, g = level.a, level.b, level.h, level.g
-            a[:n_eq0] = t.eq
-            b[:n_eq0] = t.eq_rhs
-            a[n_eq0:, :n] = t.task_jacobian[: level.above]
-            b[n_eq0:] = frozen[: level.above]
             rows = level.rows
             if rows.stop > rows.start:
-                jw = t.task_jacobian[rows] * self._sqrt_w[rows, None]
-                h[:n, :n] = jw.T @ jw
-                g[:n] = -(jw.T @ (target[rows] * self._sqrt_w[rows]))
-            else:  # the last level: least tangential wrench and torque among all optima
-                tm, sel = t.torque_map, t.wrench_select
-                np.matmul(tm.T, tm, out=h)
-                h *= TORQUE_WEIGHT
-                h += self._w_f * (sel.T @ sel)
-                np.matmul(tm.T, t.h_a, out=g)
-                g *= TORQUE_WEIGHT
-            start = None
-            if previous is not None:  # the level above's optimum is feasible here: start from it
-                y = np.zeros(level.qp.n_eq)
-                y[: previous.n_eq] = previous.y
-                start = (x, y, previous.z)
-            sol = level.qp.solve(h, g, a, b, t.ineq, t.lower, t.upper, start)
-            previous = level.qp
+                jw = jz[rows] * self._sqrt_w[rows, None]
+                h = jw.T @ jw
+                g = -(jw.T @ (target[rows] * self._sqrt_w[rows]))
+            else:  # the last level: least tangential wrench, torque and acceleration among all optima
+                basis, y0 = t.basis, t.y0
+                zq, tz, sz = basis[:n], t.ineq_z[t.n_cc :], t.wrench_select @ basis
+                h = TORQUE_WEIGHT * (tz.T @ tz) + self._w_f * (sz.T @ sz) + ACCELERATION_WEIGHT * (zq.T @ zq)
+                g = TORQUE_WEIGHT * (tz.T @ (t.torque_map @ y0 + t.h_a))
+                g += self._w_f * (sz.T @ (t.wrench_select @ y0)) + ACCELERATION_WEIGHT * (zq.T @ y0[:n])
+            qp = level.qp
+            sol = qp.solve(
+                h, g, jz[: level.above], frozen[: level.above], t.ineq_z, t.lower_z, t.upper_z, start
+            )
             iterations += sol.iterations
             if sol.ok:
-                x = sol.x
+                z = sol.x
             elif ok:
                 ok, status = False, sol.status
-            # freeze what this level achieved (the previous level's optimum if it failed: still feasible)
-            frozen[rows] = t.task_jacobian[rows] @ x[:n]
-        return Solution(ok, status or "PROXQP_SOLVED", iterations, x)
+            # freeze what this level achieved (the level above's optimum if it failed: still feasible)
+            frozen[rows] = jz[rows] @ z
+            y = np.zeros(level.above + rows.stop - rows.start)
+            y[: qp.n_eq] = qp.y
+            start = (z, y, qp.z)  # the next level starts from this optimum, feasible there
+        self._y = t.lift(z)
+        return Solution(ok, status or "PROXQP_SOLVED", iterations, self._y)
 
     def reset(self) -> None:
         """Forget the warm starts."""
         for level in self.levels:
             level.qp.reset()
+        self._y = np.zeros(self.terms.n_var)

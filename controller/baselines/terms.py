@@ -13,6 +13,11 @@ which leaves the decision vector y = (q̈, F_c) (n + c) and
     Γ_min − h_a ≤ T y ≤ Γ_max − h_a   (torque limits)
     ẍ_i = [J_i 0] y + J̇_i q̇           (task i, J̇_i q̇ from the shared ``TaskStack``)
 
+The equalities are then eliminated (:meth:`JointSpaceTerms.update`): with one QR of their transpose,
+y = y₀ + Z z, Z a basis of their null space (n + c − 6 − c = k columns; orthonormal with F_c counted in
+units of 100 N) and y₀ a particular solution, so the QPs run over z (k) with inequality rows C Z z within
+the bounds shifted by C y₀.
+
 Everything is refreshed on the RT tick from joint-space dynamics (A by the CRBA, J by Pinocchio): these
 methods have no contact-constrained operational-space terms to delegate to a non-RT thread (paper Remark 4).
 """
@@ -24,6 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
+from scipy.linalg import solve_triangular
 
 from controller.contacts import PlaneContact, stacked_rows, tangential_selection
 from controller.kinematics import Kinematics
@@ -33,6 +39,8 @@ Array = NDArray[np.float64]
 
 #: "No bound" for proxsuite's inequality vectors.
 INF = 1e20
+#: σ: the contact wrench unit of the reduced coordinates z [N] (see :meth:`JointSpaceTerms._reduce`).
+FORCE_UNIT = 100.0
 
 
 class JointSpaceTerms:
@@ -46,6 +54,9 @@ class JointSpaceTerms:
         task_jacobian: J_i stacked over the tasks (Σd × n).
         h_a: the actuated rows of b + g (k,) [N·m].
         wrench_select: [0 S_f] (5N × n_var): the tangential wrench of eq. 10/11.
+        y0, basis: y = y₀ + Z z solves every equality for any z; Z (n_var × n_z).
+        ineq_z, lower_z, upper_z: the inequality rows over z: lower_z ≤ C Z z ≤ upper_z.
+        task_jacobian_z, task_offset: ẍ_i = J_i Z_q̈ z + J_i y₀,q̈ + J̇_i q̇ (Z_q̈, y₀,q̈: the q̈ rows).
     """
 
     def __init__(self, model: pin.Model, tasks: Sequence[Task], contacts: Sequence[PlaneContact]) -> None:
@@ -76,6 +87,16 @@ class JointSpaceTerms:
         for t in self.tasks:
             self._task_rows.append(slice(start, start + t.dim))
             start += t.dim
+        self.n_z = self.n_var - self.n_eq  # = k
+        self.y0 = np.zeros(self.n_var)
+        self.basis = np.zeros((self.n_var, self.n_z))
+        self._y0_scaled = np.zeros(self.n_var)
+        self._basis_scaled = np.zeros((self.n_var, self.n_z))
+        self.ineq_z = np.zeros((self.n_in, self.n_z))
+        self.lower_z = np.zeros(self.n_in)
+        self.upper_z = np.zeros(self.n_in)
+        self.task_jacobian_z = np.zeros((self.task_jacobian.shape[0], self.n_z))
+        self.task_offset = np.zeros(self.task_jacobian.shape[0])
         sf = tangential_selection(len(self.contacts))
         self.wrench_select = np.zeros((sf.shape[0], self.n_var))
         self.wrench_select[:, n:] = sf
@@ -108,6 +129,42 @@ class JointSpaceTerms:
         self.upper[self.n_cc :] = tau_hi - self.h_a
         for task, rows in zip(self.tasks, self._task_rows, strict=True):
             self.task_jacobian[rows] = task.jacobian(kin)
+        self._reduce()
+
+    def _reduce(self) -> None:
+        """y = y₀ + Z z from one complete QR of the equality rows' transpose (eq. 1 and J_c q̈ = −J̇_c q̇).
+
+        The QR runs on y scaled to ŷ = D⁻¹y, D = diag(1, …, 1, σ, …, σ) with σ = :data:`FORCE_UNIT` on F_c:
+        an orthonormal basis in plain (q̈ [rad/s²], F_c [N]) units is nearly all force (a unit of q̈ costs
+        ~10² N), and the tasks, seen through it, shrink by ~10² — measured: the HQP's top task then missed by
+        4.5·10⁻⁵ at the solver's tolerance, against 10⁻⁷ with the scaling.
+        """
+        m, n = self.n_eq, self.n
+        scaled = self.eq.copy()
+        scaled[:, n:] *= FORCE_UNIT  # E D
+        q_full, r = np.linalg.qr(scaled.T, mode="complete")  # (E D)ᵀ = [Q₁ Q₂] [R₁; 0]
+        self._basis_scaled = q_full[:, m:]
+        self._y0_scaled = q_full[:, :m] @ solve_triangular(r[:m], self.eq_rhs, trans="T")  # Q₁ R₁⁻ᵀ f
+        self.basis = self._basis_scaled.copy()
+        self.basis[n:] *= FORCE_UNIT  # Z = D Ẑ
+        self.y0 = self._y0_scaled.copy()
+        self.y0[n:] *= FORCE_UNIT
+        np.matmul(self.ineq, self.basis, out=self.ineq_z)
+        shift = self.ineq @ self.y0
+        np.subtract(self.lower, shift, out=self.lower_z)
+        np.subtract(self.upper, shift, out=self.upper_z)
+        np.matmul(self.task_jacobian, self.basis[:n], out=self.task_jacobian_z)
+        np.matmul(self.task_jacobian, self.y0[:n], out=self.task_offset)
+
+    def lift(self, z: Array) -> Array:
+        """y = y₀ + Z z."""
+        return self.y0 + self.basis @ z
+
+    def project(self, y: Array) -> Array:
+        """z = Ẑᵀ (D⁻¹y − ŷ₀): the coordinates of the feasible y nearest to a given one (a warm start)."""
+        scaled = y.copy()
+        scaled[self.n :] /= FORCE_UNIT
+        return self._basis_scaled.T @ (scaled - self._y0_scaled)
 
     def torque(self, y: Array) -> Array:
         """Γ(y) = T y + h_a (k,) [N·m]."""

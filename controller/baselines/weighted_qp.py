@@ -3,11 +3,13 @@
 Over y = (q̈, F_c) (Γ eliminated, ``terms.py``), subject to eq. 1, J_c q̈ + J̇_c q̇ = 0, eq. 15 and the torque
 limits:
 
-    minimise  ½ Σ_i w_i ‖J_i q̈ + J̇_i q̇ − ẍ_i*‖²  +  ½ w_f ‖S_f F_c‖²  +  ½ w_Γ ‖Γ(y)‖²
+    minimise  ½ Σ_i w_i ‖J_i q̈ + J̇_i q̇ − ẍ_i*‖²  +  ½ w_f ‖S_f F_c‖²  +  ½ w_Γ ‖Γ(y)‖²  +  ½ w_q̈ ‖q̈‖²
 
-with w_i the task weights of the weight set (the paper: 10⁹, 10⁶, 10³, 1 for scenario #3, set "qp"), w_f its
-contact weight (X_2 of eq. 22 = eq. 11) and w_Γ = :data:`TORQUE_WEIGHT` (X_3 = Γ, Υ_3 the smallest). A lower
-task that conflicts with a higher one pulls it: the optimum trades their weighted errors.
+solved over z with y = y₀ + Z z (``terms.py``: both equalities eliminated), with w_i the task weights of the
+weight set (the paper: 10⁹, 10⁶, 10³, 1 for scenario #3, set "qp"), w_f its contact weight (X_2 of eq. 22 =
+eq. 11) and w_Γ = :data:`TORQUE_WEIGHT` (X_3 = Γ, Υ_3 the smallest); w_q̈ = :data:`ACCELERATION_WEIGHT` damps
+the joint accelerations that no task constrains. A lower task that conflicts with a higher one pulls it: the
+optimum trades their weighted errors.
 """
 
 from __future__ import annotations
@@ -30,6 +32,9 @@ Array = NDArray[np.float64]
 COST_SCALE_MAX = 1e5
 #: w_Γ, the weight of ‖Γ‖² [1/(N·m)²]: it only makes the optimum unique (X_3 of eq. 22, Υ_3 ≪ Υ_2).
 TORQUE_WEIGHT = 1e-6
+#: w_q̈, the weight of ‖q̈‖² [s⁴/rad²]. Measured on Table 3's one- and two-task sets (no posture task): with
+#: only w_Γ to fix the free joints the QP hit proxsuite's iteration cap on every tick (30–75 ms per tick).
+ACCELERATION_WEIGHT = 1e-3
 
 
 class WeightedQpController(JointSpaceController):
@@ -43,9 +48,10 @@ class WeightedQpController(JointSpaceController):
         super().__init__(wbc)
         terms = self.terms
         s = wbc.settings
-        self.qp = DenseQp(terms.n_var, terms.n_eq, terms.n_in, s.qp_eps_abs, s.qp_max_iter)
-        self._h = np.zeros((terms.n_var, terms.n_var))
-        self._g = np.zeros(terms.n_var)
+        self.qp = DenseQp(terms.n_z, 0, terms.n_in, s.qp_eps_abs, s.qp_max_iter)
+        self._a = np.zeros((0, terms.n_z))  # no equality left over z
+        self._no_eq = np.zeros(0)
+        self._y = np.zeros(terms.n_var)
         self.set_weights(task_weights, contact_weight)
 
     def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
@@ -58,23 +64,35 @@ class WeightedQpController(JointSpaceController):
         self._sqrt_w = np.sqrt(scale * per_row)
         self._w_f = scale * float(contact_weight)
         self._w_tau = scale * TORQUE_WEIGHT
+        self._w_qdd = scale * ACCELERATION_WEIGHT
 
     def solve(self, reference: Array, drift: Array) -> Solution:
-        """Eq. 22 as a QP (23) with the Hessian (25)."""
+        """Eq. 22 as a QP (23) with the Hessian (25), over z (y = y₀ + Z z, the equalities eliminated)."""
         t, n = self.terms, self.n
-        jw = t.task_jacobian * self._sqrt_w[:, None]  # √w_i J_i
-        rw = (reference - drift) * self._sqrt_w  # √w_i (ẍ_i* − J̇_i q̇)
-        h, g = self._h, self._g
-        tm, sel = t.torque_map, t.wrench_select
-        np.matmul(tm.T, tm, out=h)
-        h *= self._w_tau
-        h += self._w_f * (sel.T @ sel)
-        h[:n, :n] += jw.T @ jw
-        np.matmul(tm.T, t.h_a, out=g)
-        g *= self._w_tau
-        g[:n] -= jw.T @ rw
-        return self.qp.solve(h, g, t.eq, t.eq_rhs, t.ineq, t.lower, t.upper)
+        basis, y0 = t.basis, t.y0
+        zq = basis[:n]
+        jw = t.task_jacobian_z * self._sqrt_w[:, None]  # √w_i J_i Z_q̈
+        rw = (reference - drift - t.task_offset) * self._sqrt_w  # √w_i (ẍ_i* − J̇_i q̇ − J_i y₀,q̈)
+        tz = t.ineq_z[t.n_cc :]  # T Z
+        t0 = t.torque_map @ y0 + t.h_a  # Γ at z = 0
+        sz = t.wrench_select @ basis
+        s0 = t.wrench_select @ y0
+        h = jw.T @ jw
+        h += self._w_tau * (tz.T @ tz)
+        h += self._w_f * (sz.T @ sz)
+        h += self._w_qdd * (zq.T @ zq)
+        g = -(jw.T @ rw)
+        g += self._w_tau * (tz.T @ t0)
+        g += self._w_f * (sz.T @ s0)
+        g += self._w_qdd * (zq.T @ y0[:n])
+        qp = self.qp
+        start = (t.project(self._y), self._no_eq, qp.z)  # the last optimum in this tick's coordinates
+        sol = qp.solve(h, g, self._a, self._no_eq, t.ineq_z, t.lower_z, t.upper_z, start)
+        if sol.ok:
+            self._y = t.lift(sol.x)
+        return Solution(sol.ok, sol.status, sol.iterations, self._y)
 
     def reset(self) -> None:
         """Forget the warm start."""
         self.qp.reset()
+        self._y = np.zeros(self.terms.n_var)

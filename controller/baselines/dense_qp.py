@@ -20,6 +20,7 @@ _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _CLOSEST = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE
 _SOLVED_NAME = _SOLVED.name
 _WARM_PREVIOUS = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+_WARM_GIVEN = proxsuite.proxqp.InitialGuess.WARM_START
 
 
 @dataclass(frozen=True)
@@ -52,8 +53,8 @@ class DenseQp:
         qp.settings.eps_rel = 0.0
         qp.settings.max_iter = self.max_iter
         qp.settings.max_iter_in = self.max_iter
-        # a cold solve starts from the equality-constrained optimum (measured: the weighted QP with identical
-        # task weights hit the iteration cap from zero); later ones from the previous result
+        # a cold solve without a start starts from the equality-constrained optimum, later ones from the
+        # previous result
         qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
         return qp
 
@@ -74,17 +75,14 @@ class DenseQp:
         if not self._initialised:
             qp.init(h, g, a, b, c, lo, up)
             self._initialised = True
-        elif qp.settings.initial_guess != _WARM_PREVIOUS:
-            qp.settings.initial_guess = _WARM_PREVIOUS
-            qp.update(H=h, g=g, A=a, b=b, C=c, l=lo, u=up, update_preconditioner=False)
         else:
             qp.update(H=h, g=g, A=a, b=b, C=c, l=lo, u=up, update_preconditioner=False)
         if start is None:
             qp.solve()
         else:
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+            qp.settings.initial_guess = _WARM_GIVEN
             qp.solve(*start)
-            qp.settings.initial_guess = _WARM_PREVIOUS
+        qp.settings.initial_guess = _WARM_PREVIOUS
         info = qp.results.info
         if info.status not in (_SOLVED, _CLOSEST):
             self.retries += 1

@@ -5,7 +5,7 @@ eliminated (``terms.py``). Level ℓ = 1 … L (tasks grouped by priority) solve
 
     minimise  ½ Σ_{i ∈ ℓ} w̄_i ‖J_i q̈ + J̇_i q̇ − ẍ_i*‖²
     subject to eq. 1 (un-actuated rows), J_c q̈ + J̇_c q̇ = 0,
-               J_j q̈ = J_j q̈^(j)  for every task j of the levels above   ← their optima, frozen
+               J_j q̈ = J_j q̈^(ℓ−1)  for every task j of the levels above   ← their optima, frozen
                eq. 15 and the torque limits (the same inequality set at every level)
 
 and a last level L + 1 picks, among the optima of all levels, the least tangential contact wrench, torque and
@@ -72,7 +72,7 @@ class HierarchicalQpController(JointSpaceController):
         ]
         self.levels.append(_Level(slice(total, total), t.n_z, t.n_in, s.qp_eps_abs, s.qp_max_iter))
         self._y = np.zeros(t.n_var)
-        self._frozen = np.zeros(total)  # J_j q̈^(j) over all task rows
+        self._frozen = np.zeros(total)  # J_j Z_q̈ z over all task rows
         self.set_weights(task_weights, contact_weight)
 
     def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
@@ -91,7 +91,7 @@ class HierarchicalQpController(JointSpaceController):
         t, n = self.terms, self.n
         target = reference - drift - t.task_offset  # J_i Z_q̈ z must equal ẍ_i* − J̇_i q̇ − J_i y₀,q̈
         jz = t.task_jacobian_z
-        frozen = self._frozen  # J_i Z_q̈ z^(i) of the levels done
+        frozen = self._frozen  # J_i Z_q̈ z of the levels done, at the latest optimum
         ok, iterations, status = True, 0, ""
         z = t.project(self._y)  # the last optimum in this tick's coordinates
         start = (z, np.zeros(0), self.levels[0].qp.z)
@@ -108,6 +108,11 @@ class HierarchicalQpController(JointSpaceController):
                 g = TORQUE_WEIGHT * (tz.T @ (t.torque_map @ y0 + t.h_a))
                 g += self._w_f * (sz.T @ (t.wrench_select @ y0)) + ACCELERATION_WEIGHT * (zq.T @ y0[:n])
             qp = level.qp
+            # The levels above frozen at the latest optimum z: it meets them all (to the solver's tolerance,
+            # ~1e-6), so the equalities are exactly consistent even when they outnumber z's k entries (a
+            # conflicting or posture task) — freezing each level's own optimum made the last level primal
+            # infeasible on 454 of paper-1's 20 000 ticks.
+            np.matmul(jz[: level.above], z, out=frozen[: level.above])
             sol = qp.solve(
                 h, g, jz[: level.above], frozen[: level.above], t.ineq_z, t.lower_z, t.upper_z, start
             )
@@ -116,8 +121,6 @@ class HierarchicalQpController(JointSpaceController):
                 z = sol.x
             elif ok:
                 ok, status = False, sol.status
-            # freeze what this level achieved (the level above's optimum if it failed: still feasible)
-            frozen[rows] = jz[rows] @ z
             y = np.zeros(level.above + rows.stop - rows.start)
             y[: qp.n_eq] = qp.y
             start = (z, y, qp.z)  # the next level starts from this optimum, feasible there

@@ -38,6 +38,12 @@ from controller.wbc import WholeBodyController
 Array = NDArray[np.float64]
 
 
+#: Absolute tolerance of every level's QP [-]. A frozen level is only as exact as its equality rows: at the
+#: controller's 1e-6, scenario #3's elbow (T2) missed its acceleration by 4·10⁻⁷ m/s² at rest, at 1e-8 by
+#: 1·10⁻⁸ (measured, tests/test_baselines.py's set-up); the strict hierarchy is the point of this method.
+EPS_ABS = 1e-8
+
+
 class _Level:
     """One priority level: its task rows, the frozen rows above it, and its QP over z."""
 
@@ -67,10 +73,9 @@ class HierarchicalQpController(JointSpaceController):
         starts = [0, *np.cumsum(dims, dtype=int).tolist()]
         total = starts[-1]
         self.levels = [
-            _Level(slice(a, b), t.n_z, t.n_in, s.qp_eps_abs, s.qp_max_iter)
-            for a, b in itertools.pairwise(starts)
+            _Level(slice(a, b), t.n_z, t.n_in, EPS_ABS, s.qp_max_iter) for a, b in itertools.pairwise(starts)
         ]
-        self.levels.append(_Level(slice(total, total), t.n_z, t.n_in, s.qp_eps_abs, s.qp_max_iter))
+        self.levels.append(_Level(slice(total, total), t.n_z, t.n_in, EPS_ABS, s.qp_max_iter))
         self._y = np.zeros(t.n_var)
         self._frozen = np.zeros(total)  # J_j Z_q̈ z over all task rows
         self.set_weights(task_weights, contact_weight)

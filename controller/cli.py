@@ -1,9 +1,9 @@
 """``wbc-studio``: the command line of WBC Studio.
 
-Subcommands: ``headless`` (a scenario without a browser), ``controller`` (sim + control paced at 1 kHz
-until Ctrl-C, a status line per second), ``bench`` (the computation-cost benchmark), ``compare`` (one
-scenario with several methods, overlay figures and a table). The studio itself (bare
-command), ``server``, ``probe``, ``send`` and ``echo`` arrive with their issues.
+Subcommands: ``headless`` (a scenario without a browser), ``controller`` (sim + control paced at 1 kHz as a
+Zenoh peer until Ctrl-C, a status line per second), ``send`` and ``echo`` (clients of a running controller),
+``bench`` (the computation-cost benchmark), ``compare`` (one scenario with several methods, overlay figures
+and a table). The studio itself (bare command) and ``server`` arrive with their issues.
 """
 
 from __future__ import annotations
@@ -51,19 +51,8 @@ def _parser() -> argparse.ArgumentParser:
         choices=["fast", "paced"],
         help="run the real RT thread and non-RT worker instead of lock-step: as fast as possible or at 1 kHz",
     )
-    c = sub.add_parser("controller", help="run sim + controller paced at wall-clock 1 kHz until Ctrl-C")
-    c.add_argument("--scenario", default="paper-1", help="scenario name or path (default: paper-1)")
-    c.add_argument("--duration", type=float, help="stop after this much simulated time [s] (default: never)")
-    c.add_argument("--weights", help="weight set name or path")
-    c.add_argument("--method", choices=_METHODS, help=_METHOD_HELP)
-    c.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
-    c.add_argument("--nonrt", choices=["process", "thread"], help="non-RT carrier (default: process)")
-    c.add_argument(
-        "--rt-priority",
-        type=int,
-        help="SCHED_FIFO priority of the RT thread, 1-99 (default: none, busy-wait at nice -20)",
-    )
-    c.add_argument("--no-spin", action="store_true", help="sleep between ticks instead of busy-waiting")
+    _controller_parser(sub)
+    _client_parsers(sub)
     b = sub.add_parser("bench", help="computation-cost benchmark (paper IV-D, Fig. 14): DIR/bench.json + PNG")
     b.add_argument("--out", type=Path, required=True, help="output directory")
     b.add_argument("--quick", action="store_true", help="short run (~20 s): fewer ticks, 5 s interactive")
@@ -83,43 +72,124 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _controller_parser(sub: argparse._SubParsersAction) -> None:
+    c = sub.add_parser(
+        "controller", help="sim + controller paced at 1 kHz as a Zenoh peer (state, config, commands)"
+    )
+    c.add_argument(
+        "--config", type=Path, help="controller settings (TOML: scenario, weights, state_rate_hz, …)"
+    )
+    c.add_argument("--scenario", help="scenario name or path (default: paper-1)")
+    c.add_argument(
+        "--zenoh", type=Path, help="Zenoh settings (JSON5; default: config/zenoh/controller.json5)"
+    )
+    c.add_argument("--listen", help="endpoint to listen on instead of the file's, e.g. tcp/127.0.0.1:7500")
+    c.add_argument("--rate", type=float, help="state samples per second [Hz], 1-1000 (default: 500)")
+    c.add_argument("--duration", type=float, help="stop after this much simulated time [s] (default: never)")
+    c.add_argument("--weights", help="weight set name or path")
+    c.add_argument("--method", choices=_METHODS, help=_METHOD_HELP)
+    c.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
+    c.add_argument("--nonrt", choices=["process", "thread"], help="non-RT carrier (default: process)")
+    c.add_argument(
+        "--rt-priority",
+        type=int,
+        help="SCHED_FIFO priority of the RT thread, 1-99 (default: none, busy-wait at nice -20)",
+    )
+    c.add_argument("--no-spin", action="store_true", help="sleep between ticks instead of busy-waiting")
+
+
 def _controller(args: argparse.Namespace) -> int:
-    from controller.loop import AssemblySource, ControlLoop, LoopOptions
+    from controller.loop_options import LoopOptions
+    from controller.serve import ControllerSettings, load_settings, merge, run
 
     if args.duration is not None and not args.duration > 0:
         raise WbcError(f"--duration must be a positive number of seconds, got {args.duration}")
+    base = load_settings(args.config) if args.config is not None else ControllerSettings()
+    settings = merge(
+        base,
+        scenario=args.scenario,
+        weights=args.weights,
+        method=args.method,
+        decomposition=args.decomposition,
+        state_rate_hz=args.rate,
+        zenoh=args.zenoh,
+        listen=args.listen,
+    )
     defaults = LoopOptions()
     fifo = args.rt_priority is not None and args.rt_priority > 0
     options = LoopOptions(
-        source=AssemblySource(args.scenario, args.weights, args.method, args.decomposition),
         nonrt=args.nonrt or defaults.nonrt,
         duration_s=args.duration,
         rt_priority=args.rt_priority if fifo else None,
         # a SCHED_FIFO thread must sleep: the kernel throttles RT threads that busy-wait at 95 % of a CPU
         spin_s=0.0 if fifo or args.no_spin else defaults.spin_s,
     )
-    loop = ControlLoop(options)
-    printed = 0
+    return run(settings, options, lambda line: print(line, flush=True))
+
+
+def _client_parsers(sub: argparse._SubParsersAction) -> None:
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--connect", help="controller endpoint (default: tcp/127.0.0.1:7447)")
+        p.add_argument("--robot", help="robot name (default: the one controller that answers)")
+        p.add_argument("--wait", type=float, default=5.0, help="wait this long for the controller [s]")
+
+    s = sub.add_parser("send", help="send one command to a running controller and print its event")
+    s.add_argument("kind", help="target, weight, preset, gains, method or control")
+    s.add_argument("args", nargs="*", help="e.g. 'com 0.0 0.02 0.88', 'rhand_pos 1e5', 'identical', 'pause'")
+    s.add_argument("--json", help="send this JSON text as the payload instead of building one from ARGS")
+    s.add_argument("--id", help="command id echoed in the event (default: generated)")
+    common(s)
+    e = sub.add_parser("echo", help="print the controller's state at a readable rate")
+    e.add_argument(
+        "--fields", default="", help="comma-separated field names or parts of names (e.g. com,cop)"
+    )
+    e.add_argument("--rate", type=float, default=5.0, help="lines per second [Hz] (default: 5)")
+    e.add_argument("--count", type=int, help="stop after this many lines (default: until Ctrl-C)")
+    common(e)
+
+
+def _send(args: argparse.Namespace) -> int:
+    import json
+
+    import zenoh
+
+    from controller.client import command_payload, fetch_config, new_id, send
+    from controller.zenoh_config import open_client
+
+    zenoh.init_log_from_env_or("error")
+    command_id = args.id or new_id()
+    payload = args.json.encode() if args.json is not None else None
+    if payload is None:
+        payload = json.dumps(command_payload(args.kind, args.args, command_id)).encode()
+    session = open_client(args.connect, args.wait)
     try:
-        loop.start()
-        print(
-            f"controller: {loop.assembly.spec.name} at {1 / loop.dt:.0f} Hz, non-RT side: {options.nonrt}, "
-            f"RT thread: {loop.rt_policy}; Ctrl-C stops",
-            flush=True,
-        )
-        while not loop.wait(0.25):
-            status = loop.status
-            if status is not None and status.ticks > printed:
-                printed = status.ticks
-                print(status.line(), flush=True)
-    except KeyboardInterrupt:
-        print("controller: Ctrl-C, stopping", flush=True)
+        controller = fetch_config(session, args.robot, args.wait)
+        event = send(session, controller.keys, args.kind, payload, command_id)
     finally:
-        loop.stop()
-    status = loop.status
-    if status is not None:
-        print(f"controller: stopped after {status.ticks} ticks; {status.line()}", flush=True)
-    return 0
+        session.close()
+    if event is None:
+        print(f"send: no answer to {command_id} (a payload without this id is answered under its own id)")
+        return 3
+    print(json.dumps(event, ensure_ascii=False))
+    return 0 if event["kind"] == "accepted" else 1
+
+
+def _echo(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from controller.client import echo, fetch_config
+    from controller.zenoh_config import open_client
+
+    zenoh.init_log_from_env_or("error")
+    session = open_client(args.connect, args.wait)
+    try:
+        controller = fetch_config(session, args.robot, args.wait)
+        fields = [f.strip() for f in args.fields.split(",") if f.strip()]
+        return echo(session, controller, fields, args.rate, args.count, lambda s: print(s, flush=True))
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        session.close()
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -210,6 +280,10 @@ def main(argv: list[str] | None = None) -> int:
             return _bench(args)
         if args.command == "compare":
             return _compare(args)
+        if args.command == "send":
+            return _send(args)
+        if args.command == "echo":
+            return _echo(args)
         _parser().print_help()
         return 0
     except WbcError as exc:

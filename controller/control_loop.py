@@ -201,8 +201,9 @@ class ControlLoop:
                         adopted_at = tick
                 targets = gen.at(state.t)
                 out = ctl.step(state.q, state.v, targets, snap)
-                sim.apply(out.torque)
-                sim.step()
+                if not ctx.paused:  # paused: the controller runs on the frozen state, the sim waits
+                    sim.apply(out.torque)
+                    sim.step()
                 nonrt_ms = snap.compute_ns * 1e-6 if snap is not previous else math.nan
                 previous = snap
                 if hook is not None:
@@ -220,6 +221,7 @@ class ControlLoop:
                 qp_failures += not out.qp_ok
                 tick += 1
                 ctx.tick = tick
+                ctx.late_ticks = late_total
                 if tick % window == 0:
                     now = clock()
                     span = now - window_start

@@ -158,7 +158,10 @@ class TickInfo(NamedTuple):
 
 
 class LoopContext:
-    """What commands and hooks may use, on the RT thread only: the assembly, the sim, a stop request."""
+    """What commands and hooks may use, on the RT thread only: the assembly, the sim, a stop request.
+
+    Commands may set ``paused`` (freeze the sim; the ticks, the controller and the hook go on).
+    """
 
     def __init__(self, assembly: Assembly, sim: Sim, request_stop: Callable[[], None]) -> None:
         """Args:
@@ -172,6 +175,9 @@ class LoopContext:
         self.targets = assembly.targets
         self.request_stop = request_stop
         self.tick = 0  # ticks run so far (updated by the RT thread)
+        self.late_ticks = 0  # ticks that ended after their period so far (updated by the RT thread)
+        #: True: the sim is frozen (no torque applied, no step); the controller and the hook keep running.
+        self.paused = False
 
 
 Command = Callable[[LoopContext], None]

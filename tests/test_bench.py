@@ -68,8 +68,11 @@ def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> Non
 
 def test_cli_controller_prints_a_status_line_and_stops(capsys: pytest.CaptureFixture[str]) -> None:
     from controller.cli import main
+    from tests.bus_harness import free_endpoint
 
-    assert main(["controller", "--duration", "1.2", "--nonrt", "thread", "--no-spin"]) == 0
+    endpoint = free_endpoint()  # not 7447: other controllers may be running on this machine
+    args = ["controller", "--duration", "1.2", "--nonrt", "thread", "--no-spin", "--listen", endpoint]
+    assert main(args) == 0
     out = capsys.readouterr().out
-    assert "controller: paper-1 at 1000 Hz" in out
+    assert "controller: paper-1 (wbc/comanplus) at 1000 Hz" in out and endpoint in out
     assert " Hz  late " in out and "stopped after 1200 ticks" in out

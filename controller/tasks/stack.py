@@ -111,6 +111,16 @@ class TaskStack:
                     ref[self.slices[ti]] = target.force
         return ref
 
+    def set_gains(self, index: int, kp: float | None = None, kv: float | None = None) -> None:
+        """Change k_p [1/s²] and/or k_v [1/s] of task ``index`` (its rows of ẍ* and the Task itself)."""
+        task, rows = self.tasks[index], self.slices[index]
+        if kp is not None:
+            task.kp = float(kp)
+            self.kp[rows] = task.kp
+        if kv is not None:
+            task.kv = float(kv)
+            self.kv[rows] = task.kv
+
     def values(self, index: int) -> tuple[Array, ...]:
         """Measured part values of task ``index`` at the last :meth:`evaluate`."""
         return tuple(self._values[index])

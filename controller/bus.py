@@ -1,0 +1,208 @@
+"""The controller's Zenoh side: state publisher, config queryable, command drain, events, liveliness.
+
+Threads (design.md §7, style habit 10):
+
+- the **RT thread** calls :meth:`Bus.on_tick` every tick; every ``state_every``-th tick it encodes the state
+  record into its preallocated buffer and publishes it (congestion control DROP, express: a slow reader never
+  blocks the loop);
+- the **bus thread** ``wbc-bus`` polls Zenoh FIFO channels with ``try_recv`` (no per-sample Python
+  callbacks, which a busy interpreter delays by milliseconds): commands are validated here
+  (:func:`~controller.protocol.decode_command`, never raises), built into callables and put on
+  ``loop.commands``; rejections and the RT side's outcomes become events; config queries are answered
+  from precomputed bytes.
+
+Nothing mutable is shared: the RT thread hands over commands through the loop's queue and outcomes come back
+through :class:`~controller.live.LiveSettings`' queue; counters are ints written by one thread only.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from typing import Any
+
+import zenoh
+
+from controller.commands import CommandBuilder
+from controller.live import LiveSettings
+from controller.loop_options import Command, LoopContext, TickInfo
+from controller.protocol import Catalog, Keys, Rejection, decode_command, encode_event, event
+from controller.state_record import StateEncoder
+
+POLL_S = 1e-3  # [s] bus thread's sleep between polls of the channels
+COMMAND_CHANNEL = 256  # commands buffered by Zenoh before the bus thread drains them
+QP_EVENT_EVERY_S = 1.0  # [s] at most one qp_failure event per this interval
+
+
+class Bus:
+    """Zenoh entities of one controller on an open session (the caller opens and closes the session)."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        catalog: Catalog,
+        builder: CommandBuilder,
+        commands: queue.SimpleQueue[Command],
+        encoder: StateEncoder,
+        config_bytes: bytes,
+        state_every: int,
+    ) -> None:
+        """Args:
+        session: An open Zenoh session (peer).
+        keys: The robot's key expressions.
+        catalog: What commands may refer to.
+        builder: Builds loop commands from validated messages.
+        commands: The loop's command queue.
+        encoder: Fills the state record on the RT thread.
+        config_bytes: The config reply (UTF-8 JSON).
+        state_every: Publish the state every this many ticks [ticks], ≥ 1.
+        """
+        self.session = session
+        self.keys = keys
+        self.catalog = catalog
+        self.builder = builder
+        self.commands = commands
+        self.encoder = encoder
+        self.live: LiveSettings = builder.live
+        self.config_bytes = config_bytes
+        self.state_every = max(1, int(state_every))
+        self.rejected = 0  # validation rejections (bus thread)
+        self.published = 0  # state samples published (RT thread)
+        self.publish_ns = 0  # total time spent encoding + publishing on the RT thread [ns]
+        self._qp_failures = 0  # QP failures seen by the RT thread
+        self._qp_reported = 0
+        self._qp_reported_at = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._entities: list[Any] = []
+        self._token: Any = None
+        self._state_pub: Any = None
+        self._event_pub: Any = None
+        self._cmd_sub: Any = None
+        self._queryable: Any = None
+
+    # ---- lifecycle ----------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Declare the publishers, the queryable and the subscriber, start the bus thread."""
+        s, k = self.session, self.keys
+        self._state_pub = s.declare_publisher(
+            k.state, congestion_control=zenoh.CongestionControl.DROP, express=True
+        )
+        self._event_pub = s.declare_publisher(k.events, congestion_control=zenoh.CongestionControl.BLOCK)
+        self._queryable = s.declare_queryable(k.config, zenoh.handlers.FifoChannel(16))
+        self._cmd_sub = s.declare_subscriber(k.commands, zenoh.handlers.FifoChannel(COMMAND_CHANNEL))
+        self._entities = [self._state_pub, self._event_pub, self._queryable, self._cmd_sub]
+        self._thread = threading.Thread(target=self._run, name="wbc-bus", daemon=True)
+        self._thread.start()
+
+    def declare_alive(self) -> None:
+        """Declare the liveliness token ``wbc/<robot>/alive`` (once the state flows)."""
+        if self._token is None:
+            self._token = self.session.liveliness().declare_token(self.keys.alive)
+
+    def close(self) -> None:
+        """Stop the bus thread and undeclare everything (idempotent; the session stays open)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        for entity in [self._token, *reversed(self._entities)]:
+            if entity is not None:
+                try:
+                    entity.undeclare()
+                except Exception:  # already undeclared or the session is closing
+                    pass
+        self._token = None
+        self._entities = []
+
+    def __enter__(self) -> Bus:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- RT thread ------------------------------------------------------------------------------------
+    def on_tick(self, ctx: LoopContext, info: TickInfo) -> None:
+        """Per-tick hook: publish the state every ``state_every`` ticks."""
+        if not info.output.qp_ok:
+            self._qp_failures += 1
+        if info.tick % self.state_every:
+            return
+        start = time.perf_counter_ns()
+        self.encoder.rejected = self.rejected
+        payload = self.encoder.encode(ctx, info)
+        publisher = self._state_pub
+        if publisher is not None:
+            publisher.put(payload)
+        self.publish_ns += time.perf_counter_ns() - start
+        self.published += 1
+
+    # ---- bus thread ------------------------------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            busy = self.poll()
+            if not busy:
+                time.sleep(POLL_S)
+
+    def poll(self) -> bool:
+        """Serve queries, drain commands and publish events once; True if there was anything to do."""
+        busy = False
+        query = self._queryable.try_recv() if self._queryable is not None else None
+        while query is not None:
+            busy = True
+            try:
+                query.reply(self.keys.config, self.config_bytes)
+            finally:
+                query.drop()
+            query = self._queryable.try_recv()
+        for _ in range(COMMAND_CHANNEL):
+            sample = self._cmd_sub.try_recv() if self._cmd_sub is not None else None
+            if sample is None:
+                break
+            busy = True
+            self.receive(str(sample.key_expr), sample.payload.to_bytes())
+        while True:
+            try:
+                outcome = self.live.outcomes.get_nowait()
+            except queue.Empty:
+                break
+            busy = True
+            kind = "accepted" if outcome.accepted else "rejected"
+            self.publish_event(event(kind, outcome.kind, outcome.id, outcome.message, outcome.allowed))
+        if self._qp_failures > self._qp_reported:
+            now = time.monotonic()
+            if now - self._qp_reported_at >= QP_EVENT_EVERY_S:
+                count = self._qp_failures
+                new = count - self._qp_reported
+                message = (
+                    f"{new} QP failure(s) since the last report ({count} in all); the previous ρ was kept"
+                )
+                self.publish_event(event("qp_failure", "", "", message))
+                self._qp_reported, self._qp_reported_at = count, now
+        return busy
+
+    def receive(self, key: str, payload: bytes) -> None:
+        """Validate one command and queue it for the RT thread, or publish its rejection (never raises)."""
+        decoded = decode_command(self.keys.kind_of(key), payload, self.catalog)
+        if isinstance(decoded, Rejection):
+            self.rejected += 1
+            self.publish_event(decoded.event())
+            return
+        try:
+            command = self.builder.build(decoded)
+        except Exception as exc:  # a validated command that cannot be built: report, never die
+            self.rejected += 1
+            self.publish_event(event("rejected", decoded.kind, decoded.id, f"cannot apply: {exc}"))
+            return
+        self.commands.put(command)
+
+    def publish_event(self, obj: dict[str, Any]) -> None:
+        """Publish one event (JSON) on ``wbc/<robot>/events``."""
+        if self._event_pub is not None:
+            try:
+                self._event_pub.put(encode_event(obj))
+            except Exception:  # the session is closing
+                pass

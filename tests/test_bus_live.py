@@ -1,0 +1,224 @@
+"""The controller on real Zenoh sessions over loopback, in a spawned process (one shared per module).
+
+Checked: the state arrives at the configured rate (every 2nd tick at 500 Hz), a target command moves the
+target and the simulated CoM follows, a weight command changes the weight reported in the state, each invalid
+command is rejected with an event while the state stays unchanged, the liveliness token disappears when the
+controller is killed and a waiting client finds a restarted controller again, and SIGTERM stops it cleanly.
+Timing is not asserted beyond generous waits (the machine is shared).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+
+from controller.client import Controller
+from tests.bus_harness import (
+    ROOT,
+    START_TIMEOUT_S,
+    client,
+    collect,
+    connect,
+    free_endpoint,
+    newest,
+    put,
+    record,
+    spawn_controller,
+    stop_controller,
+    wait_for,
+)
+
+RATE_HZ = 500.0  # [Hz] the shared controller's state rate: a sample every 2nd tick
+
+
+class Live:
+    def __init__(
+        self, process: subprocess.Popen[bytes], session: zenoh.Session, ctl: Controller, endpoint: str
+    ) -> None:
+        self.process, self.session, self.ctl, self.endpoint = process, session, ctl, endpoint
+        self.state = session.declare_subscriber(ctl.keys.state, zenoh.handlers.RingChannel(1))
+        self.events = session.declare_subscriber(ctl.keys.events, zenoh.handlers.FifoChannel(1024))
+
+    def event(self, command_id: str, timeout_s: float = 20.0) -> dict[str, Any]:
+        payload = wait_for(self.events, lambda p: json.loads(p).get("id") == command_id, timeout_s)
+        assert payload is not None, f"no event for {command_id}"
+        return dict(json.loads(payload))
+
+    def newest(self) -> np.void:
+        return newest(self.ctl, self.state)
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
+    endpoint = free_endpoint()
+    log = tmp_path_factory.mktemp("bus") / "controller.log"
+    process = spawn_controller(endpoint, "--rate", str(RATE_HZ), log=log)
+    try:
+        with client(endpoint) as session:
+            ctl = connect(session)
+            harness = Live(process, session, ctl, endpoint)
+            harness.newest()
+            yield harness
+            harness.state.undeclare()
+            harness.events.undeclare()
+        code = stop_controller(process)
+        assert code == 0, f"controller exit code {code}; log:\n{log.read_text()[-3000:]}"
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+
+
+def test_state_arrives_every_configured_tick(live: Live) -> None:
+    sub = live.session.declare_subscriber(live.ctl.keys.state, zenoh.handlers.FifoChannel(4096))
+    try:
+        payloads = collect(sub, 2.0)
+    finally:
+        sub.undeclare()
+    assert live.ctl.config["state_rate_hz"] == RATE_HZ
+    assert len(payloads) > 20
+    ticks = np.array([record(live.ctl, p)["tick"] for p in payloads])
+    steps = np.diff(ticks)
+    assert np.median(steps) == 2 and np.all(steps % 2 == 0)  # a sample every 2nd tick, none duplicated
+    assert all(len(p) == live.ctl.dtype.itemsize for p in payloads)
+
+
+def test_a_target_command_moves_the_target_and_the_com_follows(live: Live) -> None:
+    before = live.newest()
+    goal = before["task.com.goal"] + np.array([0.0, 0.01, 0.0])  # 10 mm sideways, towards the wall
+    put(live.session, live.ctl, "target", {"task": "com", "position": goal.tolist(), "id": "t1"})
+    assert live.event("t1")["kind"] == "accepted"
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        now = live.newest()
+        if now["t"] > before["t"] + 1.5:  # 1.5 s simulated: the 0.2 s glide and the PD settling
+            break
+        time.sleep(0.05)
+    np.testing.assert_allclose(now["task.com.goal"], goal, atol=1e-12)
+    np.testing.assert_allclose(now["task.com.target"], goal, atol=1e-9)
+    assert np.linalg.norm(now["com"] - goal) < 3e-3, (now["com"], goal)
+    assert now["last_command_id"] == b"t1"
+
+
+def test_a_weight_command_changes_the_reported_weight(live: Live) -> None:
+    assert live.newest()["task.rhand_pos.weight"] != 1e5
+    put(live.session, live.ctl, "weight", {"task": "rhand_pos", "value": 1e5, "id": "w1"})
+    assert live.event("w1")["kind"] == "accepted"
+    payload = wait_for(
+        live.state, lambda p: record(live.ctl, p)["last_command_id"] == b"w1", 20.0
+    )  # the first sample that carries it
+    assert payload is not None
+    assert record(live.ctl, payload)["task.rhand_pos.weight"] == 1e5
+    put(live.session, live.ctl, "weight", {"task": "contacts", "value": 3.0, "id": "w2"})
+    assert live.event("w2")["kind"] == "accepted"
+    payload = wait_for(live.state, lambda p: record(live.ctl, p)["last_command_id"] == b"w2", 20.0)
+    assert payload is not None and record(live.ctl, payload)["contact_weight"] == 3.0
+
+
+INVALID: list[tuple[str, object, str]] = [
+    ("target", {"task": "nose", "position": [0, 0, 1], "id": "b1"}, "unknown task"),
+    ("target", {"task": "com", "position": [0, 0], "id": "b2"}, "array of 3"),
+    ("target", {"task": "com", "position": [0, 0, 3.0], "id": "b3"}, "outside its workspace"),
+    ("weight", {"task": "com", "value": 1e15, "id": "b4"}, "out of range"),
+    ("weight", b'{"task": "com", "value": NaN, "id": "b5"}', "not finite"),
+    ("preset", {"name": "nope", "id": "b6"}, "unknown preset"),
+    ("control", {"action": "explode", "id": "b7"}, "unknown action"),
+    ("gains", {"task": "com", "kp": -5, "id": "b8"}, "out of range"),
+]
+
+
+def test_each_invalid_command_is_rejected_and_changes_nothing(live: Live) -> None:
+    before = live.newest()
+    for kind, obj, says in INVALID:
+        put(live.session, live.ctl, kind, obj)
+        command_id = json.loads(obj)["id"] if isinstance(obj, bytes) else obj["id"]  # type: ignore[index]
+        event = live.event(command_id)
+        assert event["kind"] == "rejected" and says in event["message"] and event["allowed"], event
+    for kind, payload in (("target", b"\xff\x00garbage"), ("nonsense", b"{}")):
+        put(live.session, live.ctl, kind, payload)
+        found = wait_for(live.events, lambda p: json.loads(p)["kind"] == "rejected", 20.0)
+        assert found is not None
+    after = live.newest()
+    assert after["rejected"] - before["rejected"] == len(INVALID) + 2
+    assert after["commands_applied"] == before["commands_applied"]
+    for name in live.ctl.dtype.names or ():
+        if name.endswith((".goal", ".weight", ".kp", ".kv")) or name in ("contact_weight", "method"):
+            np.testing.assert_array_equal(after[name], before[name], err_msg=name)
+
+
+def test_the_config_reply_lists_the_tasks_and_a_loadable_scene(live: Live) -> None:
+    import mujoco
+
+    config = live.ctl.config
+    assert config["protocol"] == 1 and config["robot"]["name"] == "comanplus"
+    assert [t["name"] for t in config["tasks"]][:2] == ["com", "rhand_pos"]
+    model = mujoco.MjModel.from_xml_string(config["robot"]["mjcf"])
+    assert model.nq == config["robot"]["nq"]
+
+
+def test_the_example_client_in_protocol_md_runs(live: Live, tmp_path: Path) -> None:
+    text = (ROOT / "PROTOCOL.md").read_text(encoding="utf-8")
+    section = text[text.index("## Example client") :]
+    code = section[section.index("```python\n") + len("```python\n") : section.index("\n```\n")]
+    assert len(code.splitlines()) <= 25 and "import controller" not in code
+    script = tmp_path / "example.py"
+    script.write_text(code.replace("tcp/127.0.0.1:7447", live.endpoint), encoding="utf-8")
+    result = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    assert "alive: True" in result.stdout
+    count = int(result.stdout.split("state: ")[1].split()[0])
+    assert count > 20, result.stdout
+    assert wait_for(live.events, lambda p: json.loads(p)["kind"] == "accepted", 20.0) is not None
+
+
+def test_liveliness_follows_a_killed_and_restarted_controller(tmp_path: Path) -> None:
+    endpoint = free_endpoint()
+    light = ("--rate", "100", "--nonrt", "thread")  # no worker process: quicker to start and to kill
+    first = spawn_controller(endpoint, *light, log=tmp_path / "first.log")
+    second: subprocess.Popen[bytes] | None = None
+    try:
+        with client(endpoint) as session:
+            ctl = connect(session)
+            alive = session.liveliness().declare_subscriber(
+                ctl.keys.alive, zenoh.handlers.FifoChannel(64), history=True
+            )
+            state = session.declare_subscriber(ctl.keys.state, zenoh.handlers.RingChannel(1))
+            token = _next_kind(alive, START_TIMEOUT_S)
+            assert token == zenoh.SampleKind.PUT
+            first.send_signal(signal.SIGKILL)
+            first.wait(10.0)
+            assert _next_kind(alive, 10.0) == zenoh.SampleKind.DELETE  # within the 1 s lease (and slack)
+            second = spawn_controller(endpoint, *light, log=tmp_path / "second.log")
+            assert _next_kind(alive, START_TIMEOUT_S) == zenoh.SampleKind.PUT  # the same session finds it
+            first_tick = newest(ctl, state, START_TIMEOUT_S)["tick"]
+            assert first_tick >= 0
+            alive.undeclare()
+            state.undeclare()
+        assert stop_controller(second) == 0
+    finally:
+        for p in (first, second):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+def _next_kind(sub: Any, timeout_s: float) -> object:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        sample = sub.try_recv()
+        if sample is not None:
+            return sample.kind
+        time.sleep(0.01)
+    raise AssertionError("no liveliness change")

@@ -1,9 +1,9 @@
 """``wbc-studio``: the command line of WBC Studio.
 
 Subcommands: ``headless`` (a scenario without a browser), ``controller`` (sim + control paced at 1 kHz as a
-Zenoh peer until Ctrl-C, a status line per second), ``send`` and ``echo`` (clients of a running controller),
-``bench`` (the computation-cost benchmark), ``compare`` (one scenario with several methods, overlay figures
-and a table). The studio itself (bare command) and ``server`` arrive with their issues.
+Zenoh peer until Ctrl-C, a status line per second), ``send``, ``echo`` and ``probe`` (clients of a running
+controller), ``bench`` (the computation-cost benchmark), ``compare`` (one scenario with several methods,
+overlay figures and a table). The studio itself (bare command) and ``server`` arrive with their issues.
 """
 
 from __future__ import annotations
@@ -139,6 +139,10 @@ def _client_parsers(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--json", help="send this JSON text as the payload instead of building one from ARGS")
     s.add_argument("--id", help="command id echoed in the event (default: generated)")
     common(s)
+    r = sub.add_parser("probe", help="measure a running controller: DIR/probe.json (rate, latency, effect)")
+    r.add_argument("--out", type=Path, required=True, help="output directory")
+    r.add_argument("--listen-time", type=float, default=5.0, help="how long to count state samples [s]")
+    common(r)
     e = sub.add_parser("echo", help="print the controller's state at a readable rate")
     e.add_argument(
         "--fields", default="", help="comma-separated field names or parts of names (e.g. com,cop)"
@@ -172,6 +176,30 @@ def _send(args: argparse.Namespace) -> int:
         return 3
     print(json.dumps(event, ensure_ascii=False))
     return 0 if event["kind"] == "accepted" else 1
+
+
+def _probe(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from controller.client import fetch_config
+    from controller.probe import measure, write_probe
+    from controller.zenoh_config import open_client
+
+    zenoh.init_log_from_env_or("error")
+    session = open_client(args.connect, args.wait)
+    try:
+        controller = fetch_config(session, args.robot, args.wait)
+        result = measure(session, controller, args.listen_time, lambda m: print(f"probe: {m}", flush=True))
+    finally:
+        session.close()
+    path = write_probe(args.out, result)
+    lat, eff = result["latency_ms"], result["command_effect_ms"]
+    print(
+        f"state {result['state_rate_hz']:.1f} Hz, latency p50 {lat['p50']:.3f} ms p99 {lat['p99']:.3f} ms, "
+        f"command effect p50 {eff['p50']:.2f} ms p99 {eff['p99']:.2f} ms, "
+        f"bad input rejected: {result['bad_input_rejected']}; wrote {path}"
+    )
+    return 0 if result["bad_input_rejected"] else 1
 
 
 def _echo(args: argparse.Namespace) -> int:
@@ -284,6 +312,8 @@ def main(argv: list[str] | None = None) -> int:
             return _send(args)
         if args.command == "echo":
             return _echo(args)
+        if args.command == "probe":
+            return _probe(args)
         _parser().print_help()
         return 0
     except WbcError as exc:

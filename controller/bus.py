@@ -68,6 +68,7 @@ class Bus:
         self.live: LiveSettings = builder.live
         self.config_bytes = config_bytes
         self.state_every = max(1, int(state_every))
+        self.publishing = True  # False: skip the state entirely (the A/B benchmark's "off" windows)
         self.rejected = 0  # validation rejections (bus thread)
         self.published = 0  # state samples published (RT thread)
         self.publish_ns = 0  # total time spent encoding + publishing on the RT thread [ns]
@@ -129,7 +130,7 @@ class Bus:
         """Per-tick hook: publish the state every ``state_every`` ticks."""
         if not info.output.qp_ok:
             self._qp_failures += 1
-        if info.tick % self.state_every:
+        if info.tick % self.state_every or not self.publishing:
             return
         start = time.perf_counter_ns()
         self.encoder.rejected = self.rejected

@@ -96,6 +96,9 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
         help="SCHED_FIFO priority of the RT thread, 1-99 (default: none, busy-wait at nice -20)",
     )
     c.add_argument("--no-spin", action="store_true", help="sleep between ticks instead of busy-waiting")
+    c.add_argument(
+        "--nonrt-nice", type=int, help="nice value of the non-RT worker, -20..19 (below 0 needs CAP_SYS_NICE)"
+    )
 
 
 def _controller(args: argparse.Namespace) -> int:
@@ -123,6 +126,7 @@ def _controller(args: argparse.Namespace) -> int:
         rt_priority=args.rt_priority if fifo else None,
         # a SCHED_FIFO thread must sleep: the kernel throttles RT threads that busy-wait at 95 % of a CPU
         spin_s=0.0 if fifo or args.no_spin else defaults.spin_s,
+        nonrt_nice=defaults.nonrt_nice if args.nonrt_nice is None else args.nonrt_nice,
     )
     return run(settings, options, lambda line: print(line, flush=True))
 
@@ -143,6 +147,14 @@ def _client_parsers(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--out", type=Path, required=True, help="output directory")
     r.add_argument("--listen-time", type=float, default=5.0, help="how long to count state samples [s]")
     common(r)
+    bb = sub.add_parser(
+        "bus-bench", help="late ticks with the state published vs not, one run: bus_bench.json"
+    )
+    bb.add_argument("--out", type=Path, required=True, help="output directory")
+    bb.add_argument("--rate", type=float, default=1000.0, help="state rate while publishing [Hz]")
+    bb.add_argument("--window", type=float, default=5.0, help="seconds per on/off window [s]")
+    bb.add_argument("--windows", type=int, default=12, help="number of windows (off, on, off, …)")
+    bb.add_argument("--listen", help="endpoint (default: a free loopback port)")
     e = sub.add_parser("echo", help="print the controller's state at a readable rate")
     e.add_argument(
         "--fields", default="", help="comma-separated field names or parts of names (e.g. com,cop)"
@@ -200,6 +212,38 @@ def _probe(args: argparse.Namespace) -> int:
         f"bad input rejected: {result['bad_input_rejected']}; wrote {path}"
     )
     return 0 if result["bad_input_rejected"] else 1
+
+
+def _bus_bench(args: argparse.Namespace) -> int:
+    import socket
+
+    import zenoh
+
+    from controller.bus_bench import run_bus_bench
+
+    zenoh.init_log_from_env_or("error")
+    endpoint = args.listen
+    if endpoint is None:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    result = run_bus_bench(
+        args.out,
+        endpoint,
+        args.rate,
+        args.window,
+        args.windows,
+        lambda m: print(f"bus-bench: {m}", flush=True),
+    )
+    off, on = result["publishing_off"]["late_fraction"], result["publishing_on"]["late_fraction"]
+    cost, foreign = result["encode_and_publish_us_mean"], result["machine"]["foreign_cores"]
+    print(
+        f"late ticks: {100 * off:.3f} % without publishing, {100 * on:.3f} % publishing at "
+        f"{result['rate_hz']:.0f} Hz ({cost:.0f} µs per sample, {result['samples_received']} of "
+        f"{result['samples_published']} received); other processes used {foreign:.2f} cores; "
+        f"wrote {args.out}/bus_bench.json"
+    )
+    return 0
 
 
 def _echo(args: argparse.Namespace) -> int:
@@ -314,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
             return _echo(args)
         if args.command == "probe":
             return _probe(args)
+        if args.command == "bus-bench":
+            return _bus_bench(args)
         _parser().print_help()
         return 0
     except WbcError as exc:

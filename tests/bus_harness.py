@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -19,6 +20,7 @@ from controller.client import Controller, fetch_config
 from controller.zenoh_config import open_client
 
 ROOT = Path(__file__).resolve().parents[1]
+NICE = ("--nonrt-nice", "-5") if os.geteuid() == 0 else ()
 START_TIMEOUT_S = 120.0  # [s] a controller builds its model and spawns its worker (slow on a busy machine)
 
 
@@ -34,8 +36,19 @@ def spawn_controller(endpoint: str, *extra: str, log: Path | None = None) -> sub
     out = open(log, "wb") if log is not None else subprocess.DEVNULL
     return subprocess.Popen(
         # --no-spin: sleep through the slack instead of busy-waiting, which leaves the CPU to the worker
-        # process and to the other test processes on this shared 2-core machine
-        [sys.executable, "-m", "controller.cli", "controller", "--listen", endpoint, "--no-spin", *extra],
+        # process and to the other test processes on this shared 2-core machine; the worker at nice −5
+        # keeps the snapshot young when other programs load the machine (best effort without the right)
+        [
+            sys.executable,
+            "-m",
+            "controller.cli",
+            "controller",
+            "--listen",
+            endpoint,
+            "--no-spin",
+            *NICE,
+            *extra,
+        ],
         cwd=ROOT,
         stdout=out,
         stderr=subprocess.STDOUT,

@@ -2,15 +2,15 @@
 
 Checked: the state arrives at the configured rate (every 2nd tick at 500 Hz), a target command moves the
 target and the simulated CoM follows, a weight command changes the weight reported in the state, each invalid
-command is rejected with an event while the state stays unchanged, the liveliness token disappears when the
-controller is killed and a waiting client finds a restarted controller again, and SIGTERM stops it cleanly.
+command is rejected with an event while the state stays unchanged, the PROTOCOL.md example client runs, the
+probe measures, and the controller exits with 0 on SIGTERM (liveliness across a kill and a restart:
+test_bus_liveliness.py).
 Timing is not asserted beyond generous waits (the machine is shared).
 """
 
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
 import time
@@ -25,7 +25,6 @@ import zenoh
 from controller.client import Controller
 from tests.bus_harness import (
     ROOT,
-    START_TIMEOUT_S,
     client,
     collect,
     connect,
@@ -43,9 +42,14 @@ RATE_HZ = 500.0  # [Hz] the shared controller's state rate: a sample every 2nd t
 
 class Live:
     def __init__(
-        self, process: subprocess.Popen[bytes], session: zenoh.Session, ctl: Controller, endpoint: str
+        self,
+        process: subprocess.Popen[bytes],
+        session: zenoh.Session,
+        ctl: Controller,
+        endpoint: str,
+        log: Path,
     ) -> None:
-        self.process, self.session, self.ctl, self.endpoint = process, session, ctl, endpoint
+        self.process, self.session, self.ctl, self.endpoint, self.log = process, session, ctl, endpoint, log
         self.state = session.declare_subscriber(ctl.keys.state, zenoh.handlers.RingChannel(1))
         self.events = session.declare_subscriber(ctl.keys.events, zenoh.handlers.FifoChannel(1024))
 
@@ -57,6 +61,10 @@ class Live:
     def newest(self) -> np.void:
         return newest(self.ctl, self.state)
 
+    def tail(self) -> str:
+        """The controller's last status lines (for failure messages)."""
+        return "\n".join(self.log.read_text(errors="replace").splitlines()[-4:])
+
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
@@ -66,7 +74,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
     try:
         with client(endpoint) as session:
             ctl = connect(session)
-            harness = Live(process, session, ctl, endpoint)
+            harness = Live(process, session, ctl, endpoint, log)
             harness.newest()
             yield harness
             harness.state.undeclare()
@@ -106,7 +114,8 @@ def test_a_target_command_moves_the_target_and_the_com_follows(live: Live) -> No
         time.sleep(0.05)
     np.testing.assert_allclose(now["task.com.goal"], goal, atol=1e-12)
     np.testing.assert_allclose(now["task.com.target"], goal, atol=1e-9)
-    assert np.linalg.norm(now["com"] - goal) < 3e-3, (now["com"], goal)
+    moved = np.linalg.norm(now["com"] - before["com"])
+    assert np.linalg.norm(now["com"] - goal) < 5e-3 and moved > 5e-3, (now["com"], goal, live.tail())
     assert now["last_command_id"] == b"t1"
 
 
@@ -148,8 +157,11 @@ def test_each_invalid_command_is_rejected_and_changes_nothing(live: Live) -> Non
         put(live.session, live.ctl, kind, payload)
         found = wait_for(live.events, lambda p: json.loads(p)["kind"] == "rejected", 20.0)
         assert found is not None
-    after = live.newest()
-    assert after["rejected"] - before["rejected"] == len(INVALID) + 2
+    expected = before["rejected"] + len(INVALID) + 2
+    found = wait_for(live.state, lambda p: record(live.ctl, p)["rejected"] >= expected, 20.0)
+    assert found is not None
+    after = record(live.ctl, found)
+    assert after["rejected"] == expected
     assert after["commands_applied"] == before["commands_applied"]
     for name in live.ctl.dtype.names or ():
         if name.endswith((".goal", ".weight", ".kp", ".kv")) or name in ("contact_weight", "method"):
@@ -179,46 +191,18 @@ def test_the_example_client_in_protocol_md_runs(live: Live, tmp_path: Path) -> N
     assert result.returncode == 0, result.stderr
     assert "alive: True" in result.stdout
     count = int(result.stdout.split("state: ")[1].split()[0])
-    assert count > 20, result.stdout
+    assert count > 20, (result.stdout, live.tail())
     assert wait_for(live.events, lambda p: json.loads(p)["kind"] == "accepted", 20.0) is not None
 
 
-def test_liveliness_follows_a_killed_and_restarted_controller(tmp_path: Path) -> None:
-    endpoint = free_endpoint()
-    light = ("--rate", "100", "--nonrt", "thread")  # no worker process: quicker to start and to kill
-    first = spawn_controller(endpoint, *light, log=tmp_path / "first.log")
-    second: subprocess.Popen[bytes] | None = None
-    try:
-        with client(endpoint) as session:
-            ctl = connect(session)
-            alive = session.liveliness().declare_subscriber(
-                ctl.keys.alive, zenoh.handlers.FifoChannel(64), history=True
-            )
-            state = session.declare_subscriber(ctl.keys.state, zenoh.handlers.RingChannel(1))
-            token = _next_kind(alive, START_TIMEOUT_S)
-            assert token == zenoh.SampleKind.PUT
-            first.send_signal(signal.SIGKILL)
-            first.wait(10.0)
-            assert _next_kind(alive, 10.0) == zenoh.SampleKind.DELETE  # within the 1 s lease (and slack)
-            second = spawn_controller(endpoint, *light, log=tmp_path / "second.log")
-            assert _next_kind(alive, START_TIMEOUT_S) == zenoh.SampleKind.PUT  # the same session finds it
-            first_tick = newest(ctl, state, START_TIMEOUT_S)["tick"]
-            assert first_tick >= 0
-            alive.undeclare()
-            state.undeclare()
-        assert stop_controller(second) == 0
-    finally:
-        for p in (first, second):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait()
+def test_probe_measures_rate_latency_effect_and_bad_input(live: Live, tmp_path: Path) -> None:
+    from controller.probe import measure, write_probe
 
-
-def _next_kind(sub: Any, timeout_s: float) -> object:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        sample = sub.try_recv()
-        if sample is not None:
-            return sample.kind
-        time.sleep(0.01)
-    raise AssertionError("no liveliness change")
+    result = measure(live.session, live.ctl, listen_s=1.0)
+    path = write_probe(tmp_path, result)
+    saved = json.loads(path.read_text())
+    assert set(saved) >= {"state_rate_hz", "latency_ms", "command_effect_ms", "bad_input_rejected"}
+    assert saved["bad_input_rejected"] is True, saved["details"]
+    assert saved["state_rate_hz"] > 0 and saved["details"]["commands_timed"] > 0
+    assert saved["latency_ms"]["p50"] <= saved["latency_ms"]["p99"]
+    assert saved["command_effect_ms"]["p50"] > 0

@@ -11,6 +11,7 @@ Timing is not asserted beyond generous waits (the machine is shared).
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -206,3 +207,30 @@ def test_probe_measures_rate_latency_effect_and_bad_input(live: Live, tmp_path: 
     assert saved["state_rate_hz"] > 0 and saved["details"]["commands_timed"] > 0
     assert saved["latency_ms"]["p50"] <= saved["latency_ms"]["p99"]
     assert saved["command_effect_ms"]["p50"] > 0
+
+
+def _listening_addresses(pid: int) -> list[str]:
+    """Local addresses of the TCP sockets in LISTEN state owned by a process (Linux /proc)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    out = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            cols = line.split()
+            if cols[3] == "0A" and cols[9] in inodes:  # 0A = LISTEN
+                out.append(cols[1])
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc")
+def test_the_controller_listens_on_loopback_only(live: Live) -> None:
+    addresses = _listening_addresses(live.process.pid)
+    port = int(live.endpoint.rsplit(":", 1)[1])
+    assert f"0100007F:{port:04X}" in addresses, addresses  # 127.0.0.1:port (little-endian hex)
+    assert all(a.startswith("0100007F:") for a in addresses), addresses

@@ -4,7 +4,10 @@ Threads (design.md §7, style habit 10):
 
 - the **RT thread** calls :meth:`Bus.on_tick` every tick; every ``state_every``-th tick it encodes the state
   record into its preallocated buffer and publishes it (congestion control DROP, express: a slow reader never
-  blocks the loop);
+  blocks the loop). Zenoh's ``put`` releases the GIL for its work (~40 µs on an idle core).
+- optionally (``publish_thread=True``) a **publisher thread** ``wbc-pub`` does the ``put`` instead. It takes
+  the put out of the tick, but a busy-waiting RT thread lets another thread have the GIL only when the
+  interpreter forces a switch (every 5 ms), so samples then leave in bursts, up to 5 ms late: not the default;
 - the **bus thread** ``wbc-bus`` polls Zenoh FIFO channels with ``try_recv`` (no per-sample Python
   callbacks, which a busy interpreter delays by milliseconds): commands are validated here
   (:func:`~controller.protocol.decode_command`, never raises), built into callables and put on
@@ -33,6 +36,7 @@ from controller.state_record import StateEncoder
 POLL_S = 1e-3  # [s] bus thread's sleep between polls of the channels
 COMMAND_CHANNEL = 256  # commands buffered by Zenoh before the bus thread drains them
 QP_EVENT_EVERY_S = 1.0  # [s] at most one qp_failure event per this interval
+MAX_BACKLOG = 50  # samples queued for the publisher thread beyond which the older ones are dropped
 
 
 class Bus:
@@ -48,6 +52,7 @@ class Bus:
         encoder: StateEncoder,
         config_bytes: bytes,
         state_every: int,
+        publish_thread: bool = False,
     ) -> None:
         """Args:
         session: An open Zenoh session (peer).
@@ -58,6 +63,7 @@ class Bus:
         encoder: Fills the state record on the RT thread.
         config_bytes: The config reply (UTF-8 JSON).
         state_every: Publish the state every this many ticks [ticks], ≥ 1.
+        publish_thread: True: the publisher thread puts the samples; False: the RT thread itself.
         """
         self.session = session
         self.keys = keys
@@ -69,14 +75,19 @@ class Bus:
         self.config_bytes = config_bytes
         self.state_every = max(1, int(state_every))
         self.publishing = True  # False: skip the state entirely (the A/B benchmark's "off" windows)
+        self.publish_thread = publish_thread
         self.rejected = 0  # validation rejections (bus thread)
         self.published = 0  # state samples published (RT thread)
         self.publish_ns = 0  # total time spent encoding + publishing on the RT thread [ns]
+        self.encode_ns = 0  # ... of which encoding the record [ns]
         self._qp_failures = 0  # QP failures seen by the RT thread
         self._qp_reported = 0
         self._qp_reported_at = 0.0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._outbox: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+        self._publisher: threading.Thread | None = None
+        self.dropped = 0  # samples the publisher thread skipped because it fell behind
         self._entities: list[Any] = []
         self._token: Any = None
         self._state_pub: Any = None
@@ -97,6 +108,9 @@ class Bus:
         self._entities = [self._state_pub, self._event_pub, self._queryable, self._cmd_sub]
         self._thread = threading.Thread(target=self._run, name="wbc-bus", daemon=True)
         self._thread.start()
+        if self.publish_thread:
+            self._publisher = threading.Thread(target=self._publish, name="wbc-pub", daemon=True)
+            self._publisher.start()
 
     def declare_alive(self) -> None:
         """Declare the liveliness token ``wbc/<robot>/alive`` (once the state flows)."""
@@ -106,9 +120,11 @@ class Bus:
     def close(self) -> None:
         """Stop the bus thread and undeclare everything (idempotent; the session stays open)."""
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
+        self._outbox.put(None)
+        for thread in (self._thread, self._publisher):
+            if thread is not None:
+                thread.join(timeout=5.0)
+        self._thread = self._publisher = None
         for entity in [self._token, *reversed(self._entities)]:
             if entity is not None:
                 try:
@@ -135,11 +151,35 @@ class Bus:
         start = time.perf_counter_ns()
         self.encoder.rejected = self.rejected
         payload = self.encoder.encode(ctx, info)
-        publisher = self._state_pub
-        if publisher is not None:
-            publisher.put(payload)
-        self.publish_ns += time.perf_counter_ns() - start
+        encoded = time.perf_counter_ns()
+        if self.publish_thread:
+            self._outbox.put(payload)
+        elif self._state_pub is not None:
+            self._state_pub.put(payload)
+        end = time.perf_counter_ns()
+        self.encode_ns += encoded - start
+        self.publish_ns += end - start
         self.published += 1
+
+    # ---- publisher thread ------------------------------------------------------------------------------
+    def _publish(self) -> None:
+        outbox, publisher = self._outbox, self._state_pub
+        while True:
+            payload = outbox.get()
+            if payload is None:
+                return
+            backlog = outbox.qsize()
+            if backlog > MAX_BACKLOG:  # fell behind (a stalled link): keep the newest, drop the rest
+                for _ in range(backlog):
+                    newer = outbox.get()
+                    if newer is None:
+                        return
+                    payload = newer
+                    self.dropped += 1
+            try:
+                publisher.put(payload)
+            except Exception:  # the session is closing
+                return
 
     # ---- bus thread ------------------------------------------------------------------------------------
     def _run(self) -> None:

@@ -50,10 +50,11 @@ def run_bus_bench(
     window_s: float = 5.0,
     windows: int = 12,
     progress: Callable[[str], None] | None = None,
+    publisher: str = "rt",
 ) -> dict[str, Any]:
     """Run the A/B measurement and write ``DIR/bus_bench.json``; return its object."""
     say = progress or (lambda _: None)
-    settings = ControllerSettings(state_rate_hz=rate_hz, listen=endpoint)
+    settings = ControllerSettings(state_rate_hz=rate_hz, listen=endpoint, publisher=publisher)
     duration = windows * window_s
     node = ControllerNode(settings, replace(LoopOptions(), ring_ticks=round(duration * 1000) + 10_000))
     meter = LoadMeter()
@@ -65,14 +66,14 @@ def run_bus_bench(
         assert bus is not None
         bus.publishing = False
         keys = node.keys
-        script = _SUBSCRIBER % (endpoint, keys.state, duration + 30.0)
+        script = _SUBSCRIBER % (endpoint, keys.state, duration + 5.0)
         subscriber = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
         assert subscriber.stdout is not None
         subscriber.stdout.readline()  # "ready"
         time.sleep(2.0)  # let the loop settle
         meter.start()
         published0 = bus.published
-        cost0 = bus.publish_ns
+        cost0, encode0 = bus.publish_ns, bus.encode_ns
         for w in range(windows):
             switches.append(node.loop.context.tick)
             bus.publishing = w % 2 == 1
@@ -82,13 +83,13 @@ def run_bus_bench(
         meter.stop()
         published = bus.published - published0
         cost_us = (bus.publish_ns - cost0) / max(published, 1) * 1e-3
+        encode_us = (bus.encode_ns - encode0) / max(published, 1) * 1e-3
     finally:
         node.stop()
     received = None
     if subscriber is not None:
-        subscriber.terminate()
         try:
-            out, _ = subscriber.communicate(timeout=10.0)
+            out, _ = subscriber.communicate(timeout=30.0)  # it stops by itself 3 s after the windows
             lines = out.split()
             received = int(lines[-1]) if lines and lines[-1].isdigit() else None
         except subprocess.TimeoutExpired:
@@ -110,7 +111,12 @@ def run_bus_bench(
         by_state[cond].append(late_w)
         tick_times[cond].append(tick_ns[a:b])
         per_window.append({"publishing": cond == "on", "ticks": ticks, "late": int(late_w)})
-    result: dict[str, Any] = {"rate_hz": node.state_rate_hz, "window_s": window_s, "windows": per_window}
+    result: dict[str, Any] = {
+        "rate_hz": node.state_rate_hz,
+        "publisher": publisher,
+        "window_s": window_s,
+        "windows": per_window,
+    }
     for cond in ("off", "on"):
         ticks = sum(w["ticks"] for w in per_window if w["publishing"] == (cond == "on"))
         times = np.concatenate(tick_times[cond]) if tick_times[cond] else np.zeros(0)
@@ -122,8 +128,10 @@ def run_bus_bench(
             "tick_ms_p99": float(np.nanpercentile(times, 99)) * 1e-6 if times.size else None,
         }
     result["encode_and_publish_us_mean"] = cost_us
+    result["encode_us_mean"] = encode_us
     result["samples_published"] = published
     result["samples_received"] = received
+    result["samples_dropped_by_publisher_thread"] = bus.dropped
     result["machine"] = {"busy_cores": meter.busy_cores, "foreign_cores": meter.foreign_cores}
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "bus_bench.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")

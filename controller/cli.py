@@ -85,6 +85,9 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
     )
     c.add_argument("--listen", help="endpoint to listen on instead of the file's, e.g. tcp/127.0.0.1:7500")
     c.add_argument("--rate", type=float, help="state samples per second [Hz], 1-1000 (default: 500)")
+    c.add_argument(
+        "--publisher", choices=["rt", "thread"], help="who publishes a sample (default: rt, the RT thread)"
+    )
     c.add_argument("--duration", type=float, help="stop after this much simulated time [s] (default: never)")
     c.add_argument("--weights", help="weight set name or path")
     c.add_argument("--method", choices=_METHODS, help=_METHOD_HELP)
@@ -117,6 +120,7 @@ def _controller(args: argparse.Namespace) -> int:
         state_rate_hz=args.rate,
         zenoh=args.zenoh,
         listen=args.listen,
+        publisher=args.publisher,
     )
     defaults = LoopOptions()
     fifo = args.rt_priority is not None and args.rt_priority > 0
@@ -155,6 +159,7 @@ def _client_parsers(sub: argparse._SubParsersAction) -> None:
     bb.add_argument("--window", type=float, default=5.0, help="seconds per on/off window [s]")
     bb.add_argument("--windows", type=int, default=12, help="number of windows (off, on, off, …)")
     bb.add_argument("--listen", help="endpoint (default: a free loopback port)")
+    bb.add_argument("--publisher", choices=["rt", "thread"], default="rt", help="who publishes (default: rt)")
     e = sub.add_parser("echo", help="print the controller's state at a readable rate")
     e.add_argument(
         "--fields", default="", help="comma-separated field names or parts of names (e.g. com,cop)"
@@ -234,6 +239,7 @@ def _bus_bench(args: argparse.Namespace) -> int:
         args.window,
         args.windows,
         lambda m: print(f"bus-bench: {m}", flush=True),
+        args.publisher,
     )
     off, on = result["publishing_off"]["late_fraction"], result["publishing_on"]["late_fraction"]
     cost, foreign = result["encode_and_publish_us_mean"], result["machine"]["foreign_cores"]

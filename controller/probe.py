@@ -125,7 +125,7 @@ def measure(
             payload = json.dumps({"id": ident, "task": "com", "position": position}).encode()
             sent = time.perf_counter()
             _put(session, ctl, "target", payload)
-            deadline = sent + 2.0
+            deadline = sent + (10.0 if last else 2.0)  # the last one must land before the bad-input check
             while ident.encode() not in seen and time.perf_counter() < deadline:
                 drain(block=True)
             if ident.encode() in seen and not last:

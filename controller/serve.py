@@ -36,6 +36,7 @@ from controller.zenoh_config import controller_config, listen_endpoints
 
 DEFAULT_STATE_RATE_HZ = 500.0  # [Hz] every 2nd tick
 MAX_STATE_RATE_HZ = 1000.0  # [Hz] every tick
+PUBLISHERS = ("rt", "thread")
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,9 @@ class ControllerSettings:
         state_rate_hz: State samples per second [Hz], 1–1000 (rounded to 1000/n).
         zenoh: Zenoh settings file (None: ``config/zenoh/controller.json5``).
         listen: Endpoint to listen on instead of the file's (e.g. ``tcp/127.0.0.1:7500``).
+        publisher: Who calls Zenoh's ``put`` for a state sample: "rt" (the RT thread, inside its tick) or
+            "thread" (a publisher thread: the put leaves the tick, but the samples wait for the GIL; see
+            ``bus.py``).
     """
 
     scenario: str = "paper-1"
@@ -59,9 +63,12 @@ class ControllerSettings:
     state_rate_hz: float = DEFAULT_STATE_RATE_HZ
     zenoh: Path | None = None
     listen: str | None = None
+    publisher: str = "rt"
 
     def validate(self) -> None:
         """Raise WbcError naming an invalid setting and what is allowed."""
+        if self.publisher not in PUBLISHERS:
+            raise WbcError(f"unknown publisher {self.publisher!r}; publishers are: {', '.join(PUBLISHERS)}")
         if not 1.0 <= self.state_rate_hz <= MAX_STATE_RATE_HZ:
             raise WbcError(f"state rate must be 1–{MAX_STATE_RATE_HZ:g} Hz, got {self.state_rate_hz:g}")
 
@@ -69,7 +76,7 @@ class ControllerSettings:
 def load_settings(path: Path) -> ControllerSettings:
     """Read a ``--config`` TOML file (unknown keys rejected with their path)."""
     table = read_toml(path)
-    keys = ("scenario", "weights", "method", "decomposition", "state_rate_hz", "zenoh", "listen")
+    keys = ("scenario", "weights", "method", "decomposition", "state_rate_hz", "zenoh", "listen", "publisher")
     table.only(keys)
     d = ControllerSettings()
     zenoh_file = table.string("zenoh", "")
@@ -81,6 +88,7 @@ def load_settings(path: Path) -> ControllerSettings:
         state_rate_hz=table.number("state_rate_hz", d.state_rate_hz, ge=1.0, le=MAX_STATE_RATE_HZ),
         zenoh=(path.parent / zenoh_file) if zenoh_file else None,
         listen=table.string("listen", "") or None,
+        publisher=table.string("publisher", d.publisher, PUBLISHERS),
     )
     settings.validate()
     return settings
@@ -141,6 +149,7 @@ class ControllerNode:
                 self.encoder,
                 self.config_bytes,
                 self.state_every,
+                self.settings.publisher == "thread",
             )
             self.bus.start()
             self.loop.on_tick = self.bus.on_tick

@@ -41,6 +41,7 @@ QP_STATUSES: tuple[str, ...] = (
 )
 _STATUS_CODE = {name: i for i, name in enumerate(QP_STATUSES)}
 ID_BYTES = 24  # bytes kept of the last command id (UTF-8, NUL-padded)
+MEAS_PERIOD_S = 0.01  # [s] the measured contact wrenches are refreshed this often (~40 µs each time)
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,13 @@ def state_fields(asm: Assembly) -> list[Field]:
         f("nonrt_ms", "f8", (), "ms", "compute time of a snapshot first used on this tick, else NaN"),
         f("lateness_ms", "f8", (), "ms", "start of this tick after its due time"),
         f("contact_weight", "f8", (), "", "h_{m+1} of H_{m+1} = h I"),
+        f(
+            "meas_t",
+            "f8",
+            (),
+            "s",
+            "simulation time of the measured contact wrenches (refreshed at ≤ 100 Hz)",
+        ),
         f(
             "q",
             "f8",
@@ -178,8 +186,10 @@ class StateLayout:
 class StateEncoder:
     """Fills one preallocated record per sample on the RT thread.
 
-    The record's bytes are viewed as float64 and int views; each stacked controller vector lands in its
-    record span with one slice assignment (see :func:`state_fields` for the order that makes this work).
+    Every float64 field is written by one ``np.concatenate`` of the tick's arrays, in record order (see
+    :func:`state_fields`), into a float64 view of the record; the integers, flags and id follow as scalar
+    stores. Rotations become quaternions with MuJoCo's ``mju_mat2Quat``; targets and goals that did not
+    change since the last sample (the same objects) reuse their quaternions.
     """
 
     def __init__(self, asm: Assembly, layout: StateLayout, live: LiveSettings) -> None:
@@ -189,94 +199,70 @@ class StateEncoder:
         self.rejected = 0  # validation rejections counted by the bus thread (an int assignment)
         self.buffer = np.zeros(layout.dtype.itemsize, dtype=np.uint8)
         self.record = self.buffer.view(layout.dtype).reshape(())
-        n8 = layout.offset("tick") // 8
-        self._f = self.buffer[: n8 * 8].view(np.float64)
-        lay, tasks, contacts = layout, asm.tasks, asm.contacts
+        self._f = self.buffer[: layout.offset("tick")].view(np.float64)
         self._i8 = self.buffer[layout.offset("tick") : layout.offset("method")].view(np.int64)
         self._i4 = self.buffer[layout.offset("method") : layout.offset("paused")].view(np.int32)
         self._u1 = self.buffer[layout.offset("paused") : layout.offset("last_command_id")]
         self._id = layout.offset("last_command_id")
-        scalars = ("t", "stamp", "rt_ms", "nonrt_ms", "lateness_ms", "contact_weight")
-        self._scalar = {name: lay.offset(name) // 8 for name in scalars}
-        self._q, self._v = lay.span("q", "q"), lay.span("v", "v")
-        self._com, self._tau = lay.span("com", "com"), lay.span("tau", "tau")
-        first, last = tasks[0].name, tasks[-1].name
-
-        def block(kind: str) -> slice:
-            return lay.span(f"task.{first}.{kind}", f"task.{last}.{kind}")
-
-        self._error, self._ref, self._opt = block("error"), block("ref"), block("opt")
-        self._amend, self._weight = block("amendment"), block("weight")
-        self._kp, self._kv = block("kp"), block("kv")
-        self._values = [
-            (i, task, lay.span(f"task.{task.name}.target", f"task.{task.name}.target"),
-             lay.span(f"task.{task.name}.actual", f"task.{task.name}.actual"),
-             lay.span(f"task.{task.name}.goal", f"task.{task.name}.goal"))
-            for i, task in enumerate(tasks)
-        ]  # fmt: skip
-        self._frames = [c.frame for c in contacts]
-        if contacts:
-            a, b = contacts[0].name, contacts[-1].name
-            self._contact = {
-                k: lay.span(f"contact.{a}.{k}", f"contact.{b}.{k}")
-                for k in ("wrench_pred", "wrench_meas", "cop_pred", "cop_meas", "margin")
-            }
-        self._n6 = 6 * len(contacts)
-        self._both = np.zeros(2 * self._n6)  # predicted and measured wrenches, stacked for one cop() call
-        self._xy = np.zeros((2 * len(contacts), 2))
-        self._goal_seen: dict[int, object] = {}
-        self._quat = np.empty(4)
+        self._stamp = layout.offset("stamp") // 8
+        q0, v0 = layout.offset("q") // 8, layout.offset("v") // 8
+        self._base_quat = slice(q0 + 3, q0 + 7)
+        self._base_vel = slice(v0, v0 + 3)
+        self._scalars = np.zeros(7)  # t, stamp, rt_ms, nonrt_ms, lateness_ms, contact_weight, meas_t
+        self._meas_t = -math.inf  # [s] sim time of the last measured wrenches
+        self._frames = [c.frame for c in asm.contacts]
+        self._first_rows = np.asarray([s.start for s in asm.controller.task_slices], dtype=np.intp)
+        self._both = np.zeros(12 * len(asm.contacts))  # predicted then measured wrenches, for one cop()
+        self._xy = np.zeros((2 * len(asm.contacts), 2))  # their CoPs (x, y)
+        self._quats: dict[int, tuple[object, Array]] = {}  # id(rotation) → (rotation, quaternion)
+        self._goals: dict[int, tuple[object, list[Array]]] = {}
+        self._rotational = [[p.rotational for p in t.parts] for t in asm.tasks]
+        total = sum(fd.dtype == "f8" and int(np.prod(fd.shape)) for fd in layout.fields)
+        assert total == self._f.size, "float fields must come first and be contiguous"
 
     def encode(self, ctx: LoopContext, info: TickInfo) -> bytes:
         """Fill the record from this tick and return its bytes (the sample to publish)."""
-        f, sc, asm, live, out = self._f, self._scalar, self.asm, self.live, info.output
-        ctl, state = asm.controller, info.state
-        q = state.q
-        f[sc["t"]] = state.t
-        f[sc["rt_ms"]] = out.rt_ns * 1e-6
-        f[sc["nonrt_ms"]] = info.nonrt_ms
-        f[sc["lateness_ms"]] = info.lateness_ns * 1e-6
-        f[sc["contact_weight"]] = live.contact_weight
-        qs = f[self._q]
-        qs[:] = q
-        qs[3:7] = q[[6, 3, 4, 5]]  # Pinocchio xyzw → MuJoCo wxyz
-        vs = f[self._v]
-        vs[:] = state.v
-        mujoco.mju_rotVecQuat(vs[0:3], state.v[0:3], qs[3:7])  # base linear velocity → world axes
-        f[self._com] = ctl.kin_rt.com()
-        f[self._tau] = out.torque
-        f[self._error] = out.errors
-        f[self._ref] = out.reference
-        f[self._opt] = out.xdd_opt
-        f[self._amend] = out.amendment
-        f[self._weight] = live.task_weights
-        tasks = asm.tasks
-        f[self._kp] = [t.kp for t in tasks]
-        f[self._kv] = [t.kv for t in tasks]
-        gen, stack, targets = asm.targets, ctl.stack, info.targets
-        for i, task, target, actual, goal in self._values:
-            self._put(task, targets[i].values, f[target])
-            self._put(task, stack.values(i), f[actual])
-            goal_values = gen.goal(i)
-            if self._goal_seen.get(i) is not goal_values:  # goals change rarely: convert once per change
-                self._put(task, goal_values, f[goal])
-                self._goal_seen[i] = goal_values
+        asm, live, out, state = self.asm, self.live, info.output, info.state
+        ctl, gen = asm.controller, asm.targets
+        sc = self._scalars
+        sc[0] = state.t
+        sc[2] = out.rt_ns * 1e-6
+        sc[3] = info.nonrt_ms
+        sc[4] = info.lateness_ns * 1e-6
+        sc[5] = live.contact_weight
+        parts: list[Any] = [sc, state.q, state.v, ctl.kin_rt.com(), out.torque]
+        targets, stack, rotational = info.targets, ctl.stack, self._rotational
+        for i, target in enumerate(targets):
+            self._values(i, rotational[i], target.values, parts, cache=True)
+        for i in range(len(targets)):
+            goal = gen.goal(i)
+            cached = self._goals.get(i)
+            if cached is None or cached[0] is not goal:
+                converted: list[Array] = []
+                self._values(i, rotational[i], goal, converted, cache=False)
+                cached = self._goals[i] = (goal, converted)
+            parts += cached[1]
+        for i in range(len(targets)):
+            self._values(i, rotational[i], stack.values(i), parts, cache=False)
+        parts += [out.errors, out.reference, out.xdd_opt, out.amendment, live.task_weights]
+        parts += [stack.kp[self._first_rows], stack.kv[self._first_rows]]
         if self._frames:
-            c = self._contact
-            measured = ctx.sim.contact_wrenches(self._frames)
-            meas = np.concatenate([measured[name] for name in self._frames])
-            f[c["wrench_pred"]] = out.contact_wrench
-            f[c["wrench_meas"]] = meas
-            f[c["margin"]] = out.contact_margin
-            both = self._both
-            both[: self._n6] = out.contact_wrench
-            both[self._n6 :] = meas
-            x, y = cop(both.reshape(-1, 6))  # predicted contacts, then measured ones
+            both, n6 = self._both, out.contact_wrench.size
+            both[:n6] = out.contact_wrench
+            if not 0.0 <= state.t - self._meas_t < MEAS_PERIOD_S:  # ~25–50 µs: at most 100 times a second
+                measured = ctx.sim.contact_wrenches(self._frames)
+                for j, name in enumerate(self._frames):
+                    both[n6 + 6 * j : n6 + 6 * j + 6] = measured[name]
+                self._meas_t = sc[6] = state.t
             xy = self._xy
-            xy[:, 0], xy[:, 1] = x, y
-            n = len(self._frames)
-            f[c["cop_pred"]] = xy[:n].ravel()
-            f[c["cop_meas"]] = xy[n:].ravel()
+            xy[:, 0], xy[:, 1] = cop(both.reshape(-1, 6))  # the predicted contacts, then the measured ones
+            parts += [both, xy.ravel(), out.contact_margin]
+        f = self._f
+        np.concatenate(parts, out=f)
+        quat = f[self._base_quat]
+        quat[0] = state.q[6]  # Pinocchio base quaternion x, y, z, w → MuJoCo w, x, y, z
+        quat[1:] = state.q[3:6]
+        mujoco.mju_rotVecQuat(f[self._base_vel], state.v[0:3], quat)  # base linear velocity → world axes
         i8, i4, u1 = self._i8, self._i4, self._u1
         i8[0] = info.tick
         i8[1] = ctx.late_ticks
@@ -290,21 +276,31 @@ class StateEncoder:
         u1[1] = gen.motions_running(state.t)
         u1[2] = out.qp_ok
         ident = live.last_id[:ID_BYTES]
-        self.buffer[self._id : self._id + ID_BYTES] = 0
-        self.buffer[self._id : self._id + len(ident)] = np.frombuffer(ident, dtype=np.uint8)
-        f[sc["stamp"]] = time.time()
-        return self.buffer.tobytes()
+        buffer = self.buffer
+        buffer[self._id : self._id + ID_BYTES] = 0
+        if ident:
+            buffer[self._id : self._id + len(ident)] = np.frombuffer(ident, dtype=np.uint8)
+        f[self._stamp] = time.time()
+        return buffer.tobytes()
 
-    def _put(self, task: Task, values: tuple[Array, ...], dest: Array) -> None:
-        start = 0
-        for part, value in zip(task.parts, values, strict=True):
-            if part.rotational:
-                mujoco.mju_mat2Quat(self._quat, np.ascontiguousarray(value).reshape(9))
-                dest[start : start + 4] = self._quat
-                start += 4
-            else:
-                dest[start : start + part.dim] = value
-                start += part.dim
+    def _values(
+        self, index: int, rotational: list[bool], values: tuple[Array, ...], parts: list[Any], cache: bool
+    ) -> None:
+        """Append a task's part values to ``parts``, rotations as quaternions (w, x, y, z)."""
+        for k, (is_rotation, value) in enumerate(zip(rotational, values, strict=True)):
+            if not is_rotation:
+                parts.append(value)
+                continue
+            key = (index << 4) | k
+            hit = self._quats.get(key) if cache else None
+            if hit is not None and hit[0] is value:
+                parts.append(hit[1])
+                continue
+            quat = np.empty(4)
+            mujoco.mju_mat2Quat(quat, np.ascontiguousarray(value).reshape(9))
+            if cache:
+                self._quats[key] = (value, quat)
+            parts.append(quat)
 
 
 def decode(layout_or_dtype: np.dtype, payload: bytes) -> np.void:

@@ -169,6 +169,35 @@ def test_each_invalid_command_is_rejected_and_changes_nothing(live: Live) -> Non
             np.testing.assert_array_equal(after[name], before[name], err_msg=name)
 
 
+def test_pause_freezes_the_simulation_and_resume_continues(live: Live) -> None:
+    put(live.session, live.ctl, "control", {"action": "pause", "id": "p1"})
+    assert live.event("p1")["kind"] == "accepted"
+    paused = wait_for(live.state, lambda p: record(live.ctl, p)["last_command_id"] == b"p1", 20.0)
+    assert paused is not None and record(live.ctl, paused)["paused"] == 1
+    time.sleep(0.3)
+    frozen = live.newest()
+    assert frozen["paused"] == 1 and frozen["t"] == record(live.ctl, paused)["t"]  # sim time stands still
+    assert frozen["tick"] > record(live.ctl, paused)["tick"]  # while the loop and the stream go on
+    put(live.session, live.ctl, "control", {"action": "resume", "id": "p2"})
+    assert live.event("p2")["kind"] == "accepted"
+    resumed = wait_for(live.state, lambda p: record(live.ctl, p)["t"] > frozen["t"] + 0.05, 20.0)
+    assert resumed is not None and record(live.ctl, resumed)["paused"] == 0
+
+
+def test_a_method_command_switches_the_method_and_back(live: Live) -> None:
+    methods = live.ctl.config["methods"]
+    assert "pinv" in methods
+    put(live.session, live.ctl, "method", {"name": "pinv", "id": "m1"})
+    event = live.event("m1")
+    assert event["kind"] == "accepted", event
+    switched = wait_for(live.state, lambda p: record(live.ctl, p)["last_command_id"] == b"m1", 20.0)
+    assert switched is not None and record(live.ctl, switched)["method"] == methods.index("pinv")
+    put(live.session, live.ctl, "method", {"name": live.ctl.config["method"], "id": "m2"})
+    assert live.event("m2")["kind"] == "accepted"
+    back = wait_for(live.state, lambda p: record(live.ctl, p)["last_command_id"] == b"m2", 20.0)
+    assert back is not None and record(live.ctl, back)["method"] == methods.index(live.ctl.config["method"])
+
+
 def test_the_config_reply_lists_the_tasks_and_a_loadable_scene(live: Live) -> None:
     import mujoco
 

@@ -24,7 +24,8 @@ from controller.config_reply import catalog, config_reply, presets
 from controller.errors import WbcError
 from controller.glide import evaluate, quintic, start_glide
 from controller.live import LiveSettings
-from controller.loop_options import LoopContext
+from controller.loop_options import LoopContext, TickInfo
+from controller.model import qpos_from_pin, qvel_from_pin, rotation_from_wxyz
 from controller.protocol import (
     COMMAND_KINDS,
     Catalog,
@@ -39,7 +40,7 @@ from controller.protocol import (
 from controller.serve import load_settings, merge
 from controller.sim import Sim
 from controller.source import AssemblySource
-from controller.state_record import StateLayout, dtype_from_layout, state_fields
+from controller.state_record import StateEncoder, StateLayout, dtype_from_layout, state_fields
 
 ROOT = Path(__file__).resolve().parents[1]
 BOX = ((-0.2, -0.2, 0.7), (0.2, 0.2, 1.1))
@@ -320,3 +321,42 @@ def test_controller_settings_file_and_flags(tmp_path: Path) -> None:
         load_settings(bad)
     with pytest.raises(WbcError, match="1–1000 Hz"):
         merge(settings, state_rate_hz=5000.0)
+
+
+def test_the_encoded_record_carries_the_tick(assembled: tuple[Assembly, Sim]) -> None:
+    asm, sim = assembled
+    state = sim.state()
+    ctl, gen = asm.controller, asm.targets
+    gen.hold(ctl.hold_targets(state.q, state.v))
+    targets = gen.at(state.t)
+    out = ctl.step(state.q, state.v, targets, ctl.snapshot(state.q, 0))
+    info = TickInfo(7, state, targets, out, 0, 1000, 2, 0.5)
+    live = LiveSettings([asm.weights.tasks[t.name] for t in asm.tasks], 2.0, ("proposed", "pinv"), "pinv")
+    live.applied("weight", "abc", "")
+    layout = StateLayout(state_fields(asm))
+    encoder = StateEncoder(asm, layout, live)
+    ctx = LoopContext(asm, sim, lambda: None)
+    r = np.frombuffer(encoder.encode(ctx, info), dtype=layout.dtype, count=1)[0]
+    assert r["tick"] == 7 and r["t"] == state.t and r["method"] == 1 and r["age_ticks"] == 2
+    assert r["last_command_id"] == b"abc" and r["commands_applied"] == 1 and r["contact_weight"] == 2.0
+    np.testing.assert_array_equal(r["q"], qpos_from_pin(state.q))
+    np.testing.assert_allclose(r["v"], qvel_from_pin(state.q, state.v), atol=1e-14)
+    np.testing.assert_array_equal(r["tau"], out.torque)
+    np.testing.assert_allclose(r["com"], sim.com(), atol=1e-9)  # Pinocchio's CoM = MuJoCo's
+    for i, task in enumerate(asm.tasks):
+        s = ctl.task_slices[i]
+        np.testing.assert_array_equal(r[f"task.{task.name}.error"], out.errors[s])
+        np.testing.assert_array_equal(r[f"task.{task.name}.opt"], out.xdd_opt[s])
+        assert r[f"task.{task.name}.kp"] == task.kp
+    ori = next(i for i, t in enumerate(asm.tasks) if t.kind == "orientation")
+    quat = r[f"task.{asm.tasks[ori].name}.target"]
+    np.testing.assert_allclose(rotation_from_wxyz(quat), targets[ori].values[0], atol=1e-12)
+    for j, contact in enumerate(asm.contacts):
+        np.testing.assert_array_equal(
+            r[f"contact.{contact.name}.wrench_pred"], out.contact_wrench[6 * j : 6 * j + 6]
+        )
+        np.testing.assert_array_equal(
+            r[f"contact.{contact.name}.margin"], out.contact_margin[11 * j : 11 * j + 11]
+        )
+        fz, my = out.contact_wrench[6 * j + 2], out.contact_wrench[6 * j + 4]
+        assert r[f"contact.{contact.name}.cop_pred"][0] == pytest.approx(-my / fz)

@@ -2,7 +2,8 @@
 
 Threads (design.md §7, style habit 10):
 
-- the **RT thread** calls :meth:`Bus.on_tick` every tick; every ``state_every``-th tick it encodes the state
+- the **RT thread** calls :meth:`Bus.on_tick` after every tick (the loop's slack hook: after the tick is
+  timed, before the next one is due); every ``state_every``-th tick it encodes the state
   record into its preallocated buffer and publishes it (congestion control DROP, express: a slow reader never
   blocks the loop). Zenoh's ``put`` releases the GIL for its work (~40 µs on an idle core).
 - optionally (``publish_thread=True``) a **publisher thread** ``wbc-pub`` does the ``put`` instead. It takes

@@ -3,8 +3,8 @@
 RT thread, every tick: drain commands → read the sim state → post it to the non-RT side → take the
 newest snapshot fetched at the end of the previous tick (never waits) → targets →
 ``WholeBodyController.step`` → apply Γ → ``Sim.step`` → hook → record timing → fetch the next snapshot in
-the slack. The non-RT side (``nonrt.py``, ``nonrt_process.py``: a worker process by default, or a thread)
-loops on the newest state and publishes snapshots. Modes: paced at wall-clock 1 kHz with re-sync
+the slack → slack hook. The non-RT side (``nonrt.py``, ``nonrt_process.py``: a worker process by default,
+or a thread) loops on the newest state and publishes snapshots. Modes: paced at wall-clock 1 kHz with re-sync
 (``paced=True``, the interactive controller) or as fast as possible (``paced=False``); ``loop.run_async`` is
 the async twin of the lock-step ``headless.run``. Extension points (commands, per-tick hook) and the
 measured defaults: ``loop_options.py``.
@@ -33,12 +33,16 @@ from controller.timing import LoopStatus, TickRing, window_status
 class ControlLoop:
     """One run of sim + controller with its non-RT side; ``start`` once, ``stop`` always (or ``with``)."""
 
-    def __init__(self, options: LoopOptions, on_tick: TickHook | None = None) -> None:
+    def __init__(
+        self, options: LoopOptions, on_tick: TickHook | None = None, on_slack: TickHook | None = None
+    ) -> None:
         """Build the controller and the sim (nothing runs yet).
 
         Args:
             options: What to run and how.
             on_tick: Called on the RT thread at the end of every tick (see ``loop_options.py``).
+            on_slack: Called on the RT thread after the tick has ended and been timed, in the slack before
+                the next one (e.g. to publish the tick's state; see ``loop_options.py``).
         """
         options.validate()
         self.options = options
@@ -48,6 +52,7 @@ class ControlLoop:
         self.dt = float(robot.mj_model.opt.timestep)  # [s] one tick
         self.period_ns = round(self.dt * 1e9)
         self.on_tick = on_tick
+        self.on_slack = on_slack
         #: Commands to apply at the next tick boundary (any thread may put; the RT thread drains).
         self.commands: queue.SimpleQueue[Command] = queue.SimpleQueue()
         self.ring = TickRing(options.ring_ticks)
@@ -171,6 +176,7 @@ class ControlLoop:
     def _run(self, first: DynamicsSnapshot) -> None:
         o, ctx, ring, sim = self.options, self.context, self.ring, self.sim
         ctl, gen, nonrt, hook = self.assembly.controller, self.assembly.targets, self._nonrt, self.on_tick
+        slack = self.on_slack
         assert nonrt is not None
         period, window = self.period_ns, o.status_every
         n_max = math.inf if o.duration_s is None else round(o.duration_s / self.dt)
@@ -206,9 +212,12 @@ class ControlLoop:
                     sim.step()
                 nonrt_ms = snap.compute_ns * 1e-6 if snap is not previous else math.nan
                 previous = snap
-                if hook is not None:
+                info = None
+                if hook is not None or slack is not None:
                     age = tick - snap.tick
-                    hook(ctx, TickInfo(tick, state, targets, out, due - origin, start - due, age, nonrt_ms))
+                    info = TickInfo(tick, state, targets, out, due - origin, start - due, age, nonrt_ms)
+                    if hook is not None:
+                        hook(ctx, info)
                 end = clock()
                 late = end - due > period
                 ring.record(
@@ -222,6 +231,8 @@ class ControlLoop:
                 tick += 1
                 ctx.tick = tick
                 ctx.late_ticks = late_total
+                if slack is not None and info is not None:  # after the tick's end: its cost delays only
+                    slack(ctx, info)  # the next tick, and only if it overruns the slack
                 if tick % window == 0:
                     now = clock()
                     span = now - window_start

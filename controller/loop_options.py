@@ -9,6 +9,9 @@ Extension points for a transport layer (the Zenoh bus) that must not touch the l
 - **per-tick hook** — ``ControlLoop(on_tick=hook)``: ``hook(context, info)`` runs on the RT thread at the
   end of every tick with an immutable :class:`TickInfo` (state, targets, controller output, timing). It
   counts in the tick's time, so it should only copy/encode and hand over (e.g. ``tobytes()`` + publish).
+- **slack hook** — ``ControlLoop(on_slack=hook)``: the same call, made after the tick has ended and been
+  timed (in the slack before the next tick is due). Its cost shows as lateness of the next tick only when it
+  overruns the slack; the Zenoh bus publishes the state from here.
 """
 
 from __future__ import annotations

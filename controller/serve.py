@@ -152,7 +152,7 @@ class ControllerNode:
                 self.settings.publisher == "thread",
             )
             self.bus.start()
-            self.loop.on_tick = self.bus.on_tick
+            self.loop.on_slack = self.bus.on_tick  # encode + publish in the slack after each tick
             self.loop.start()
             self.bus.declare_alive()
         except BaseException:

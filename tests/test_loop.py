@@ -201,3 +201,18 @@ def test_run_async_records_like_the_lockstep_runner() -> None:
     assert not s["fell"] and s["snapshot_every"] == 0 and s["async"]["nonrt"] == "thread"
     assert s["timing_ms"]["age_ticks_p50"] >= 1  # asynchronous: the snapshot is at least a tick old
     assert result.recorder.count == 500
+
+
+def test_the_slack_hook_sees_every_tick_after_it_was_timed() -> None:
+    seen: list[tuple[str, int, int]] = []
+
+    def hook(ctx: LoopContext, info: TickInfo) -> None:
+        seen.append(("tick", info.tick, ctx.tick))
+
+    def slack(ctx: LoopContext, info: TickInfo) -> None:
+        seen.append(("slack", info.tick, ctx.tick))
+
+    options = LoopOptions(nonrt="thread", paced=False, duration_s=0.05)
+    with ControlLoop(options, on_tick=hook, on_slack=slack) as loop:
+        loop.wait()
+    assert seen == [entry for k in range(50) for entry in (("tick", k, k), ("slack", k, k + 1))]

@@ -66,6 +66,8 @@ class ControlLoop:
         self.context = LoopContext(self.assembly, self.sim, self._stop.set)
         self._rejected = 0
         self._last_rejection = ""
+        #: Shared-memory segments of the non-RT worker process (empty with a thread), unlinked at stop.
+        self.shared_segments: tuple[str, ...] = ()
         #: Scheduling of the RT thread as obtained ("normal" unless rt_priority/rt_nice were granted).
         self.rt_policy = "normal"
         #: Scheduling of the non-RT thread/worker as obtained.
@@ -91,6 +93,8 @@ class ControlLoop:
             self._nonrt = NonRtProcess(o.source, first, o.nonrt_delay_s, o.nonrt_nice, ctl.method_index)
         try:
             self._nonrt.start()
+            if isinstance(self._nonrt, NonRtProcess):
+                self.shared_segments = self._nonrt.segments
         except BaseException:
             self.stop()
             raise

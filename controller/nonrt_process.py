@@ -163,6 +163,8 @@ class NonRtProcess:
         self._buffers: list[SeqlockBuffer] = []
         self._control: _Control | None = None
         self._channel: SnapshotChannel | None = None
+        #: Names of the shared-memory segments created by :meth:`start` (all unlinked by :meth:`stop`).
+        self.segments: tuple[str, ...] = ()
 
     def start(self, timeout_s: float = START_TIMEOUT_S) -> None:
         """Spawn the worker and wait until it has published its first snapshot.
@@ -174,6 +176,7 @@ class NonRtProcess:
         snapshots = SeqlockBuffer.create(self._codec.size)
         self._buffers = [state, snapshots]
         self._control = control = _Control.create()
+        self.segments = (state.name, snapshots.name, control.shm.name)
         self._channel = SnapshotChannel(snapshots, self._codec)
         self.post_state(self._first.tick, self._first.q, self._method)
         names = (state.name, snapshots.name, control.shm.name)

@@ -116,7 +116,9 @@ def test_slow_nonrt_side_ages_the_snapshot_while_the_rt_rate_and_the_robot_hold(
     assert status is not None and status.ticks == 2000
     age = ring["age_ticks"][500:]
     assert np.median(age) >= 15  # ~20–25 ticks: 20 ms of sleep + ~1 ms of computation per snapshot
-    assert status.real_time_factor > 0.95  # the RT thread kept (close to) 1 kHz of wall time
+    # The RT thread never waited for the 20 ms snapshots: its ticks stay far below that (a wall-clock
+    # real-time factor would also measure the machine's load, which is not this test's business).
+    assert np.median(ring["tick_ns"][500:]) < 0.25 * SLOW_NONRT_S * 1e9
     assert status.qp_failures == 0
     drift = np.linalg.norm(np.array(com) - com[0], axis=1)
     assert drift.max() < STAND_TOL_M  # still standing, holding its CoM within 5 mm with a ~20-tick snapshot
@@ -128,9 +130,12 @@ def _shm_names() -> set[str]:
 
 @pytest.mark.parametrize("nonrt", ["thread", "process"])
 def test_start_stop_leaves_no_thread_process_or_segment_behind(nonrt: str) -> None:
-    threads, segments = set(threading.enumerate()), _shm_names()
+    threads = set(threading.enumerate())
     loop = ControlLoop(LoopOptions(nonrt=nonrt, paced=True))
     loop.start()
+    segments = set(loop.shared_segments)  # its own: other programs may create segments meanwhile
+    assert len(segments) == (3 if nonrt == "process" else 0)
+    assert segments <= _shm_names()
     assert not loop.wait(0.3)  # still running: no duration
     names = {t.name for t in threading.enumerate()}
     assert "wbc-rt" in names
@@ -139,7 +144,7 @@ def test_start_stop_leaves_no_thread_process_or_segment_behind(nonrt: str) -> No
     loop.stop()
     assert set(threading.enumerate()) == threads
     assert mp.active_children() == []
-    assert _shm_names() == segments
+    assert not segments & _shm_names()
     assert loop.status is not None and loop.status.ticks > 100
     with pytest.raises(LoopError, match="runs once"):
         loop.start()

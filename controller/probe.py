@@ -1,7 +1,8 @@
 """``wbc-studio probe --out DIR``: measure a running controller over Zenoh and write ``DIR/probe.json``.
 
 - ``state_rate_hz``: state samples received per second of wall time over the listening window;
-- ``latency_ms``: receive wall-clock time − the sample's ``stamp`` (set just before publishing), p50/p99;
+- ``latency_ms``: arrival wall-clock time (stamped by a subscriber callback on Zenoh's thread) − the
+  sample's ``stamp`` (set just before publishing), p50/p99;
 - ``command_effect_ms``: a CoM target command sent (± 2 mm around its goal, then back) → the first state
   sample whose ``last_command_id`` is that command's id, p50/p99;
 - ``bad_input_rejected``: several invalid commands, each answered by a ``rejected`` event with its id while
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -78,24 +80,31 @@ def measure(
 ) -> dict[str, Any]:
     """Run the three measurements against the controller ``ctl`` answers for; return probe.json's object."""
     say = progress or (lambda _: None)
-    state = session.declare_subscriber(ctl.keys.state, zenoh.handlers.FifoChannel(1 << 15))
+    arrivals: deque[tuple[float, float, bytes]] = deque()
+
+    def arrived(sample: zenoh.Sample) -> None:  # on Zenoh's thread: stamp the arrival, nothing else
+        arrivals.append((time.time(), time.perf_counter(), sample.payload.to_bytes()))
+
+    # a callback subscriber stamps each sample when it arrives, however late this thread polls; it is
+    # undeclared in the finally below (a callback still declared at exit would hang the interpreter)
+    state = session.declare_subscriber(ctl.keys.state, arrived)
     events = session.declare_subscriber(ctl.keys.events, zenoh.handlers.FifoChannel(1024))
     latest: list[np.void] = []
     latencies: list[float] = []
-    seen: dict[bytes, float] = {}  # command id → wall time of the first sample carrying it
+    seen: dict[bytes, float] = {}  # command id → perf_counter time of the first sample carrying it
 
-    def drain(block: bool = False) -> None:
-        """Take every queued sample; with ``block``, wait for the next one first (no polling delay)."""
-        sample = state.recv() if block else state.try_recv()
-        while sample is not None:
-            now = time.time()
-            record = _record(ctl, sample.payload.to_bytes())
-            latencies.append((now - float(record["stamp"])) * 1e3)
+    def drain(wait_s: float = 0.0) -> None:
+        """Take every sample that arrived (after sleeping ``wait_s`` [s])."""
+        if wait_s:
+            time.sleep(wait_s)
+        while arrivals:
+            wall, perf, payload = arrivals.popleft()
+            record = _record(ctl, payload)
+            latencies.append((wall - float(record["stamp"])) * 1e3)
             ident = bytes(record["last_command_id"])
             if ident not in seen:
-                seen[ident] = time.perf_counter()
+                seen[ident] = perf
             latest[:] = [record]
-            sample = state.try_recv()
 
     try:
         say(f"listening to {ctl.keys.state} for {listen_s:g} s")
@@ -109,7 +118,7 @@ def measure(
         start, count = time.perf_counter(), 0
         while time.perf_counter() - start < listen_s:
             before = len(latencies)
-            drain(block=True)  # samples are flowing (one arrived above), so this returns within ms
+            drain(0.01)
             count += len(latencies) - before
         rate = count / (time.perf_counter() - start)
 
@@ -127,7 +136,7 @@ def measure(
             _put(session, ctl, "target", payload)
             deadline = sent + (10.0 if last else 2.0)  # the last one must land before the bad-input check
             while ident.encode() not in seen and time.perf_counter() < deadline:
-                drain(block=True)
+                drain(0.001)
             if ident.encode() in seen and not last:
                 effects.append((seen[ident.encode()] - sent) * 1e3)
             time.sleep(COMMAND_SPACING_S)

@@ -1,9 +1,10 @@
 """``wbc-studio``: the command line of WBC Studio.
 
+Bare ``wbc-studio`` runs the studio: the controller (spawned) and the web page (``server/cli_studio.py``).
 Subcommands: ``headless`` (a scenario without a browser), ``controller`` (sim + control paced at 1 kHz as a
-Zenoh peer until Ctrl-C, a status line per second), ``send``, ``echo`` and ``probe`` (clients of a running
-controller), ``bench`` (the computation-cost benchmark), ``compare`` (one scenario with several methods,
-overlay figures and a table). The studio itself (bare command) and ``server`` arrive with their issues.
+Zenoh peer until Ctrl-C, a status line per second), ``server`` (the web page alone, a client of a running
+controller), ``send``, ``echo`` and ``probe`` (clients of a running controller), ``bench`` (the
+computation-cost benchmark), ``compare`` (one scenario with several methods, overlay figures and a table).
 """
 
 from __future__ import annotations
@@ -23,8 +24,12 @@ _METHOD_HELP = (
 
 
 def _parser() -> argparse.ArgumentParser:
+    from server.cli_studio import add_server_parser, add_studio_arguments
+
     p = argparse.ArgumentParser(prog="wbc-studio", description=__doc__.splitlines()[0])
+    add_studio_arguments(p)
     sub = p.add_subparsers(dest="command")
+    add_server_parser(sub)
     h = sub.add_parser("headless", help="simulate a scenario without a browser and write results")
     h.add_argument("--scenario", required=True, help="scenario name (config/scenarios/NAME.toml) or path")
     h.add_argument("--weights", help="weight set name (priority, identical, …) or path to a weight file")
@@ -366,8 +371,13 @@ def main(argv: list[str] | None = None) -> int:
             return _probe(args)
         if args.command == "bus-bench":
             return _bus_bench(args)
-        _parser().print_help()
-        return 0
+        if args.command == "server":
+            from server.cli_studio import run_server
+
+            return run_server(args)
+        from server.cli_studio import run_studio
+
+        return run_studio(args)
     except WbcError as exc:
         print(f"wbc-studio: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,88 @@
+"""Headless Debian Chromium driven by playwright (design.md §8), for the browser tests, the screenshot in
+the README and the latency measurement — never ``playwright install``: the system ``chromium`` is used
+through ``executable_path``; WebGL runs on SwiftShader.
+"""
+
+from __future__ import annotations
+
+import io
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.errors import WbcError
+
+CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "/usr/bin/chromium-browser")
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+)
+VIEWPORT = {"width": 1280, "height": 800}  # for the README screenshot; tests use SMALL_VIEWPORT
+SMALL_VIEWPORT = {"width": 900, "height": 640}  # software WebGL: fewer pixels, less CPU
+
+
+class BrowserMissing(WbcError):
+    """No Debian chromium or no playwright package on this machine."""
+
+
+def chromium_path() -> str:
+    """Path of the system Chromium; raises :class:`BrowserMissing` naming what was looked for."""
+    for path in CHROMIUM_CANDIDATES:
+        if Path(path).exists():
+            return path
+    found = shutil.which("chromium")
+    if found:
+        return found
+    raise BrowserMissing(f"no chromium found (looked for {', '.join(CHROMIUM_CANDIDATES)} and on PATH)")
+
+
+@contextmanager
+def chromium(viewport: dict[str, int] = VIEWPORT) -> Iterator[Any]:
+    """A headless Chromium (playwright ``BrowserContext``) with a fresh user-data directory."""
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as exc:
+        raise BrowserMissing("the playwright package is not installed (pip install -e '.[test]')") from exc
+    executable = chromium_path()
+    with tempfile.TemporaryDirectory(prefix="wbc-chromium-") as profile, sync_playwright() as pw:
+        context = pw.chromium.launch_persistent_context(
+            profile,
+            executable_path=executable,
+            headless=True,
+            args=list(FLAGS),
+            viewport=viewport,  # type: ignore[arg-type]
+        )
+        try:
+            yield context
+        finally:
+            context.close()
+
+
+def pixel_stddev(png: bytes) -> float:
+    """Standard deviation of a PNG's grey levels (0 for a blank image)."""
+    import matplotlib.image as mpimg
+
+    image = np.asarray(mpimg.imread(io.BytesIO(png), format="png"), dtype=np.float64)
+    grey = image[..., :3].mean(axis=-1) if image.ndim == 3 else image
+    return float(grey.std() * (255.0 if grey.max() <= 1.0 else 1.0))
+
+
+SCENE_CANVAS = "canvas[data-engine]"  # three.js tags its WebGL canvas (uPlot's canvases are untagged)
+
+
+def canvas_stddev(page: Any) -> float:
+    """Grey-level standard deviation of a screenshot of the 3-D canvas only."""
+    box = page.locator(SCENE_CANVAS).bounding_box()
+    return pixel_stddev(page.screenshot(clip=box))

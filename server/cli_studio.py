@@ -1,0 +1,111 @@
+"""Command line of the web studio: bare ``wbc-studio`` (controller + web), ``wbc-studio server`` (web only).
+
+``wbc-studio`` spawns the controller as its own process (``python -m controller.cli controller``, in a new
+session so that Ctrl-C reaches only this process), serves the page and prints its URL; Ctrl-C or SIGTERM
+stops the web side, then the controller (SIGTERM, its clean stop; SIGKILL if it has not exited in 15 s).
+``wbc-studio server`` runs the web side alone as a Zenoh client of a running controller, possibly on
+another machine (``--connect tcp/HOST:7447``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+import time
+from types import FrameType
+
+from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT
+
+DEFAULT_PORT = 8080
+_STOP_WAIT_S = 15.0  # [s] wait after SIGTERM before SIGKILL
+
+
+def add_studio_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the bare command (the studio: controller + web)."""
+    parser.add_argument("--host", default="127.0.0.1", help="interface of the web page (default: 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="port of the web page (default: 8080)")
+    parser.add_argument(
+        "--scenario", default="paper-1", help="scenario the controller loads (default: paper-1)"
+    )
+    parser.add_argument(
+        "--listen",
+        default=DEFAULT_CONNECT,
+        help=f"Zenoh endpoint of the controller (default: {DEFAULT_CONNECT})",
+    )
+
+
+def add_server_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``server`` subcommand: the web side alone, a Zenoh client of a running controller."""
+    s = sub.add_parser("server", help="the web studio alone, connected to a running controller over Zenoh")
+    s.add_argument(
+        "--connect", default=DEFAULT_CONNECT, help=f"controller's Zenoh endpoint (default: {DEFAULT_CONNECT})"
+    )
+    s.add_argument("--host", default="127.0.0.1", help="interface of the web page (default: 127.0.0.1)")
+    s.add_argument("--port", type=int, default=DEFAULT_PORT, help="port of the web page (default: 8080)")
+    s.add_argument(
+        "--robot", default=DEFAULT_ROBOT, help=f"robot name in the keys (default: {DEFAULT_ROBOT})"
+    )
+
+
+def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def run_server(args: argparse.Namespace) -> int:
+    """``wbc-studio server``: serve the page until Ctrl-C."""
+    from server.app import AppOptions, StudioApp
+
+    app = StudioApp(AppOptions(host=args.host, port=args.port, connect=args.connect, robot=args.robot))
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        app.start()
+        print(f"WBC Studio: {app.url} (controller at {args.connect})", flush=True)
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("wbc-studio: stopping", flush=True)
+    finally:
+        app.stop()
+    return 0
+
+
+def stop_process(child: subprocess.Popen[bytes]) -> int:
+    """SIGTERM (the controller's clean stop, also when SIGINT is ignored), then SIGKILL; the exit code."""
+    if child.poll() is None:
+        child.send_signal(signal.SIGTERM)
+        try:
+            child.wait(timeout=_STOP_WAIT_S)
+        except subprocess.TimeoutExpired:
+            child.kill()
+    return child.wait()
+
+
+def run_studio(args: argparse.Namespace) -> int:
+    """Bare ``wbc-studio``: spawn the controller, serve the page, stop both on Ctrl-C."""
+    from server.app import AppOptions, StudioApp
+
+    command = [sys.executable, "-m", "controller.cli", "controller", "--scenario", args.studio_scenario]
+    command += ["--listen", args.studio_listen]
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, start_new_session=True)
+    app = StudioApp(AppOptions(host=args.studio_host, port=args.studio_port, connect=args.studio_listen))
+    code = 0
+    try:
+        app.start()
+        print(
+            f"WBC Studio: {app.url}  (controller pid {child.pid}, {args.studio_scenario}; Ctrl-C stops)",
+            flush=True,
+        )
+        while child.poll() is None:
+            time.sleep(0.25)
+        print(f"wbc-studio: the controller exited with code {child.returncode}", file=sys.stderr, flush=True)
+        code = 1
+    except KeyboardInterrupt:
+        print("wbc-studio: stopping", flush=True)
+    finally:
+        app.stop()
+        controller_code = stop_process(child)
+    print(f"wbc-studio: stopped (controller exit code {controller_code})", flush=True)
+    return code

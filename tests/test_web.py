@@ -1,0 +1,356 @@
+"""The web studio in a real browser: a real controller process (Zenoh peer on a free port), the real viser
+server (free port) and Debian Chromium driven by playwright (design.md §8).
+
+The controller's state is read back with this test's own Zenoh client, never through the studio. Without
+chromium (or playwright) the tests skip with a message; with ``WBC_REQUIRE_BROWSER=1`` (set by ``.ci/run``)
+that skip is a failure. One controller, one studio and one browser are shared by the module (the tests
+run in file order; the last one kills and restarts the controller).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+
+from server.app import AppOptions, StudioApp
+from server.browser import (
+    SCENE_CANVAS,
+    SMALL_VIEWPORT,
+    BrowserMissing,
+    canvas_stddev,
+    chromium,
+    chromium_path,
+)
+from server.gizmos import GIZMO_SCALE_M
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT = "comanplus"
+SCENE = SCENE_CANVAS
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _require_browser() -> None:
+    try:
+        chromium_path()
+        import playwright.sync_api  # noqa: F401
+    except (BrowserMissing, ImportError) as exc:
+        if os.environ.get("WBC_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"browser tests required (WBC_REQUIRE_BROWSER=1) but: {exc}")
+        pytest.skip(f"browser tests need Debian chromium and playwright: {exc}")
+
+
+class Probe:
+    """This test's own Zenoh client: the controller's config and newest state record."""
+
+    def __init__(self, endpoint: str) -> None:
+        doc = {
+            "mode": "client",
+            "connect": {"endpoints": [endpoint], "timeout_ms": -1},
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        }
+        self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(doc)))
+        self.states = self.session.declare_subscriber(f"wbc/{ROBOT}/state", zenoh.handlers.RingChannel(16))
+        self.dtype: np.dtype | None = None
+
+    def fetch_config(self, timeout: float = 30.0) -> dict[str, Any]:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for reply in self.session.get(f"wbc/{ROBOT}/config", timeout=1.0):
+                if reply.ok is not None:
+                    config = json.loads(reply.ok.payload.to_bytes())
+                    layout = config["state_layout"]
+                    self.dtype = np.dtype(
+                        {
+                            "names": [f["name"] for f in layout["fields"]],
+                            "formats": [(f["dtype"], tuple(f["shape"])) for f in layout["fields"]],
+                            "offsets": [f["offset"] for f in layout["fields"]],
+                            "itemsize": layout["itemsize"],
+                        }
+                    )
+                    return config
+            time.sleep(0.2)
+        raise AssertionError("the controller's config queryable did not answer")
+
+    def latest(self, timeout: float = 5.0) -> np.void:
+        assert self.dtype is not None
+        end, last = time.monotonic() + timeout, None
+        while last is None and time.monotonic() < end:
+            while (sample := self.states.try_recv()) is not None:
+                last = sample
+            if last is None:
+                time.sleep(0.01)
+        assert last is not None, "no state from the controller"
+        return np.frombuffer(last.payload.to_bytes(), dtype=self.dtype)[0]
+
+    def wait_for(self, predicate: Callable[[np.void], bool], timeout: float, what: str) -> np.void:
+        end = time.monotonic() + timeout
+        record = self.latest()
+        while not predicate(record):
+            assert time.monotonic() < end, f"timed out waiting for {what}"
+            time.sleep(0.05)
+            record = self.latest()
+        return record
+
+    def close(self) -> None:
+        self.session.close()
+
+
+class Controller:
+    """``wbc-studio controller`` as a child process on a fixed endpoint (restartable on the same one)."""
+
+    def __init__(self) -> None:
+        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        self.process: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> None:
+        command = [sys.executable, "-m", "controller.cli", "controller", "--listen", self.endpoint]
+        self.process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+    def kill(self) -> None:
+        assert self.process is not None
+        self.process.kill()
+        self.process.wait(timeout=10)
+
+    def stop(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    _require_browser()
+    with chromium(SMALL_VIEWPORT) as context:
+        yield context
+
+
+@pytest.fixture(scope="module")
+def controller(browser: Any) -> Iterator[Controller]:
+    ctl = Controller()
+    ctl.start()
+    yield ctl
+    ctl.stop()
+
+
+@pytest.fixture(scope="module")
+def probe(controller: Controller) -> Iterator[Probe]:
+    p = Probe(controller.endpoint)
+    p.config = p.fetch_config()  # type: ignore[attr-defined]
+    yield p
+    p.close()
+
+
+@pytest.fixture(scope="module")
+def studio(controller: Controller, probe: Probe) -> Iterator[StudioApp]:
+    app = StudioApp(AppOptions(port=_free_port(), connect=controller.endpoint))
+    app.start()
+    try:
+        end = time.monotonic() + 30
+        while app.built is None or app.link != "alive":
+            assert time.monotonic() < end, f"the studio did not connect (link {app.link})"
+            time.sleep(0.1)
+        yield app
+    finally:
+        app.stop()
+
+
+@pytest.fixture(scope="module")
+def page(browser: Any, studio: StudioApp) -> Any:
+    page = browser.new_page()
+    page.goto(studio.url)
+    page.wait_for_selector(SCENE, timeout=60_000)
+    page.get_by_text("controller alive").first.wait_for(timeout=30_000)
+    return page
+
+
+def _number_input(page: Any, label: str) -> Any:
+    """The text box of a viser number or slider row with this label."""
+    row = page.locator("div", has=page.get_by_text(label, exact=True)).filter(has=page.locator("input")).last
+    return row.locator("input").last
+
+
+def test_page_draws_the_robot_and_one_slider_per_weight(page: Any, studio: StudioApp, probe: Probe) -> None:
+    assert studio.built is not None
+    time.sleep(1.0)  # a few frames at the robot's pose
+    assert canvas_stddev(page) > 8.0, "the 3-D canvas is (nearly) blank"
+    for task in probe.config["tasks"]:  # type: ignore[attr-defined]
+        assert page.get_by_text(f"H{task['priority']} {task['name']}", exact=True).count() == 1
+    assert page.get_by_text("H_m+1 contacts", exact=True).count() == 1
+    assert page.locator(".uplot").count() >= 8
+
+
+def test_weight_field_sets_the_controllers_weight(page: Any, probe: Probe) -> None:
+    box = _number_input(page, "H2 rhand_pos")
+    box.fill("5")
+    box.press("Enter")
+    record = probe.wait_for(lambda r: abs(float(r["task.rhand_pos.weight"]) - 1e5) < 1.0, 30.0, "H2 = 1e5")
+    assert float(record["task.com.weight"]) > 1e5  # the others are untouched
+
+
+def test_rejected_gain_is_shown_and_reverted(page: Any, probe: Probe) -> None:
+    kp = float(probe.latest()["task.com.kp"])
+    box = _number_input(page, "com kp")
+    box.fill("-5")
+    box.press("Enter")
+    page.get_by_text("rejected", exact=False).first.wait_for(timeout=30_000)
+    end = time.monotonic() + 30
+    while float(box.input_value() or "nan") != kp:
+        assert time.monotonic() < end, f"the field kept {box.input_value()!r}, controller has {kp}"
+        time.sleep(0.1)
+    assert float(probe.latest()["task.com.kp"]) == kp
+
+
+def _wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < end, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def _project(camera: Any, point: np.ndarray) -> np.ndarray:
+    """Pixel (u, v) of a world point in the client's camera (OpenCV convention, vertical fov)."""
+    w, x, y, z = camera.wxyz
+    rot = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    p = rot.T @ (point - camera.position)
+    focal = 0.5 * camera.image_height / np.tan(0.5 * camera.fov)
+    return np.array(
+        [0.5 * camera.image_width + focal * p[0] / p[2], 0.5 * camera.image_height + focal * p[1] / p[2]]
+    )
+
+
+def test_dragging_the_com_gizmo_moves_the_target_and_the_com(
+    page: Any, studio: StudioApp, probe: Probe
+) -> None:
+    assert studio.built is not None and studio.server is not None
+    gizmo = next(g for g in studio.built.gizmos.gizmos if g.group.key == "com")
+    clients = list(studio.server.get_clients().values())
+    assert clients, "the page's client is not registered"
+    camera = clients[-1].camera
+    origin = np.asarray(gizmo.handle.position, dtype=float)
+    camera.position = origin + np.array([1.0, -0.6, 0.15])  # close up, so that the arrow is ~70 px long
+    camera.look_at = origin
+    time.sleep(2.0)  # the client reports its new camera back
+    canvas = page.locator(SCENE).bounding_box()
+    scale = camera.image_width / canvas["width"]
+    start_goal = np.asarray(probe.latest()["task.com.goal"], dtype=float)
+    # grab the z arrow of the translation gizmo on its shaft and pull it down by 40 mm
+    grab = origin + np.array([0.0, 0.0, 0.6 * GIZMO_SCALE_M])
+    drop = grab + np.array([0.0, 0.0, -0.04])
+    a, b = _project(camera, grab) / scale, _project(camera, drop) / scale
+    moved = lambda r: float(r["task.com.goal"][2]) < start_goal[2] - 0.01  # noqa: E731
+    record = None
+    for _ in range(3):  # on a loaded machine a stale link hides the gizmo for a moment: drag again
+        _wait(lambda: studio.link == "alive" and gizmo.handle.visible, 30.0, "the gizmo to show")
+        page.mouse.move(canvas["x"] + a[0], canvas["y"] + a[1])
+        page.mouse.down()
+        for s in np.linspace(0.0, 1.0, 12)[1:]:
+            p = a + s * (b - a)
+            page.mouse.move(canvas["x"] + p[0], canvas["y"] + p[1])
+            time.sleep(0.02)
+        page.mouse.up()
+        try:
+            record = probe.wait_for(moved, 15.0, "the CoM goal to move down")
+            break
+        except AssertionError:
+            continue
+    assert record is not None, (
+        f"three drags did not move the CoM goal; sent: {studio.built.gizmos.drag_log[-3:]}"
+    )
+    goal = np.asarray(record["task.com.goal"], dtype=float)
+    np.testing.assert_allclose(goal[:2], start_goal[:2], atol=2e-3)  # a z arrow moves z only
+    assert goal[2] > start_goal[2] - 0.1, f"goal {goal}: a runaway, not the 40 mm dragged"
+    probe.wait_for(
+        lambda r: float(np.linalg.norm(np.asarray(r["com"]) - goal)) < 5e-3,
+        30.0,
+        "the CoM to follow its target",
+    )
+
+
+def test_two_pages_follow_the_same_robot(browser: Any, page: Any, studio: StudioApp, probe: Probe) -> None:
+    second = browser.new_page()
+    try:
+        second.goto(studio.url)
+        second.wait_for_selector(SCENE, timeout=60_000)
+        second.get_by_text("controller alive").first.wait_for(timeout=30_000)
+        box = _number_input(page, "H3 trunk_ori")
+        box.fill("4")
+        box.press("Enter")
+        probe.wait_for(lambda r: abs(float(r["task.trunk_ori.weight"]) - 1e4) < 1.0, 30.0, "H3 = 1e4")
+        other = _number_input(second, "H3 trunk_ori")
+        end = time.monotonic() + 30
+        while other.input_value() != "4":
+            assert time.monotonic() < end, f"the second page shows H3 = {other.input_value()!r}"
+            time.sleep(0.1)
+    finally:
+        second.close()
+
+
+def test_lost_controller_shows_a_banner_and_a_restart_clears_it(
+    page: Any, studio: StudioApp, controller: Controller, probe: Probe
+) -> None:
+    epoch = studio.bridge.epoch
+    controller.kill()
+    page.get_by_text("Controller lost", exact=False).first.wait_for(state="visible", timeout=30_000)
+    assert studio.link == "lost"
+    assert studio.built is not None and not any(g.handle.visible for g in studio.built.gizmos.gizmos)
+    controller.start()
+    _wait(lambda: studio.link == "alive", 90.0, "the studio to see the controller again")
+    page.get_by_text("Controller lost", exact=False).first.wait_for(state="hidden", timeout=30_000)
+    assert studio.bridge.epoch > epoch  # config fetched again
+    end = time.monotonic() + 30
+    while not all(g.handle.visible for g in studio.built.gizmos.gizmos):
+        assert time.monotonic() < end, "the gizmos did not come back"
+        time.sleep(0.1)
+
+
+def test_bare_command_serves_the_page_and_ctrl_c_stops_both() -> None:
+    port, endpoint = _free_port(), f"tcp/127.0.0.1:{_free_port()}"
+    command = [sys.executable, "-m", "controller.cli", "--port", str(port), "--listen", endpoint]
+    studio = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=lambda: [lines.put(x) for x in studio.stdout or ()], daemon=True).start()
+        seen: list[str] = []
+        while not any(f"http://127.0.0.1:{port}" in line for line in seen):
+            seen.append(lines.get(timeout=180))
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}", timeout=10) as response:
+            assert response.status == 200
+        studio.send_signal(signal.SIGINT)
+        studio.wait(timeout=60)
+        time.sleep(0.2)
+        out = "".join(seen) + "".join(lines.get() for _ in range(lines.qsize()))
+        assert studio.returncode == 0, out
+        assert "controller exit code 0" in out, out
+    finally:
+        if studio.poll() is None:
+            studio.kill()

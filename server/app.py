@@ -82,6 +82,7 @@ class StudioApp:
         self._waiting: viser.GuiMarkdownHandle | None = None
         self._shown_link = ""
         self.frame_ms: deque[float] = deque(maxlen=400)  # Python time per frame [ms]
+        self.frames_total = 0  # frames run since start
 
     @property
     def url(self) -> str:
@@ -133,6 +134,7 @@ class StudioApp:
         while not self._stop.is_set():
             start = time.monotonic()
             self._frames.append(start)
+            self.frames_total += 1
             self._frame(self.bridge.poll(start), start, frame)
             frame += 1
             self.frame_ms.append(1e3 * (time.monotonic() - start))
@@ -146,7 +148,11 @@ class StudioApp:
     def _frame(self, poll: Poll, now: float, frame: int) -> None:
         assert self.server is not None
         if poll.config is not None and poll.epoch != self._epoch:
-            self._rebuild(poll.config)
+            if self.built is not None and self.built.config.same_layout(poll.config):
+                self.built.plots.history.clear()  # the same controller layout back: keep the widgets
+                self.built.gizmos.reseed()
+            else:
+                self._rebuild(poll.config)
             self._epoch = poll.epoch
             self.latest = None
         built = self.built

@@ -24,15 +24,28 @@ _STOP_WAIT_S = 15.0  # [s] wait after SIGTERM before SIGKILL
 
 def add_studio_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the bare command (the studio: controller + web)."""
-    parser.add_argument("--host", default="127.0.0.1", help="interface of the web page (default: 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="port of the web page (default: 8080)")
+    # own dests: subcommands have options of the same names, and their defaults would win
     parser.add_argument(
-        "--scenario", default="paper-1", help="scenario the controller loads (default: paper-1)"
+        "--host",
+        dest="studio_host",
+        default="127.0.0.1",
+        help="interface of the web page (default: 127.0.0.1)",
+    )
+    parser.add_argument(
+        "--port",
+        dest="studio_port",
+        type=int,
+        default=DEFAULT_PORT,
+        help="port of the web page (default: 8080)",
+    )
+    parser.add_argument(
+        "--scenario", dest="studio_scenario", default="paper-1", help="scenario the controller loads"
     )
     parser.add_argument(
         "--listen",
+        dest="studio_listen",
         default=DEFAULT_CONNECT,
-        help=f"Zenoh endpoint of the controller (default: {DEFAULT_CONNECT})",
+        help=f"Zenoh endpoint the controller listens on (default: {DEFAULT_CONNECT})",
     )
 
 

@@ -112,6 +112,20 @@ class StudioConfig:
     weight_range: tuple[float, float]
     dtype: np.dtype
 
+    def same_layout(self, other: StudioConfig) -> bool:
+        """True if ``other`` has the same scene, tasks, contacts, choices and state layout (values aside)."""
+        shape = lambda c: (  # noqa: E731
+            c.robot,
+            c.mjcf,
+            c.dtype,
+            tuple((t.name, t.kind, t.frame, t.parts) for t in c.tasks),
+            c.contacts,
+            c.methods,
+            c.presets,
+            c.scenario,
+        )
+        return bool(shape(self) == shape(other))
+
     def task(self, name: str) -> TaskInfo:
         """A task by name; raises with the valid names when unknown."""
         for t in self.tasks:

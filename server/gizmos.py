@@ -26,6 +26,7 @@ from server.studio_config import StudioConfig, TargetPart, TaskInfo
 MAX_RATE_HZ = 60.0  # [Hz] target commands per gizmo while dragging
 GIZMO_SCALE_M = 0.25  # [m] length of a gizmo's arrows
 SETTLE_S = 0.3  # [s] a target unchanged this long pulls an idle gizmo to it
+DRAG_IDLE_S = 2.0  # [s] a drag with no event for this long has ended
 _FOLLOW_M = 2e-3  # [m] gizmo-target distance below which the gizmo is left alone
 _FOLLOW_RAD = 0.02  # [rad] same for orientation
 
@@ -75,6 +76,7 @@ class _Gizmo:
     group: GizmoGroup
     handle: viser.TransformControlsHandle
     dragging: bool = False
+    last_event: float = -np.inf  # [s, monotonic] of the last drag event
     last_sent: float = -np.inf
     seeded: bool = False
     settled_at: np.ndarray = field(default_factory=lambda: np.zeros(7))
@@ -117,6 +119,7 @@ class TargetGizmos:
             now = time.monotonic()
             final = event.phase == "end"
             gizmo.dragging = not final  # tracked even while disabled: never re-seed under a user's pointer
+            gizmo.last_event = now
             if not self.enabled or event.phase == "start":
                 return
             if final or now - gizmo.last_sent >= 1.0 / MAX_RATE_HZ:
@@ -159,7 +162,11 @@ class TargetGizmos:
         for gizmo in self.gizmos:
             if not self.enabled or record is None:
                 gizmo.handle.visible = False
+                gizmo.dragging = False  # a drag cut by the link never sends its end
                 continue
+            gizmo.handle.visible = True
+            if gizmo.dragging and now - gizmo.last_event > DRAG_IDLE_S:
+                gizmo.dragging = False  # a lost "end" (tab closed mid-drag)
             pose = self._pose_of(gizmo, record, site_position)
             if not np.all(np.isfinite(pose)):
                 continue
@@ -181,7 +188,6 @@ class TargetGizmos:
                 gizmo.seeded = True
             if gizmo.group.position is None and gizmo.group.frame:  # rotation only: ride on the frame
                 gizmo.handle.position = pose[:3]
-            gizmo.handle.visible = True
 
     def reseed(self) -> None:
         """Snap every gizmo to its target at the next update (after a reconnect or reset)."""

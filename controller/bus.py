@@ -11,7 +11,7 @@ Threads (design.md §7, style habit 10):
   interpreter forces a switch (every 5 ms), so samples then leave in bursts, up to 5 ms late: not the default;
 - the **bus thread** ``wbc-bus`` polls Zenoh FIFO channels with ``try_recv`` (no per-sample Python
   callbacks, which a busy interpreter delays by milliseconds): commands are validated here
-  (:func:`~controller.protocol.decode_command`, never raises), built into callables and put on
+  (:func:`~controller.command_decoding.decode_command`, never raises), built into callables and put on
   ``loop.commands``; rejections and the RT side's outcomes become events; config queries are answered
   from precomputed bytes.
 
@@ -28,10 +28,11 @@ from typing import Any
 
 import zenoh
 
+from controller.command_decoding import decode_command
 from controller.commands import CommandBuilder
 from controller.live import LiveSettings
 from controller.loop_options import Command, LoopContext, TickInfo
-from controller.protocol import Catalog, Keys, Rejection, decode_command, encode_event, event
+from controller.protocol import Catalog, Keys, Rejection, encode_event, event
 from controller.state_record import StateEncoder
 
 POLL_S = 1e-3  # [s] bus thread's sleep between polls of the channels

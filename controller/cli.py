@@ -225,18 +225,14 @@ def _probe(args: argparse.Namespace) -> int:
 
 
 def _bus_bench(args: argparse.Namespace) -> int:
-    import socket
-
     import zenoh
 
     from controller.bus_bench import run_bus_bench
 
     zenoh.init_log_from_env_or("error")
-    endpoint = args.listen
-    if endpoint is None:
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    from controller.zenoh_config import free_endpoint
+
+    endpoint = args.listen or free_endpoint()
     result = run_bus_bench(
         args.out,
         endpoint,

@@ -101,7 +101,7 @@ def _orientation_part(task: Any) -> int | None:
 
 
 def catalog(asm: Assembly, held: Sequence[TaskTarget]) -> Catalog:
-    """What commands may refer to, for :func:`controller.protocol.decode_command`."""
+    """What commands may refer to, for :func:`controller.command_decoding.decode_command`."""
     entries = tuple(
         TaskEntry(t.name, _position_part(t), _orientation_part(t), box)
         for t, box in zip(asm.tasks, workspaces(asm, held), strict=True)

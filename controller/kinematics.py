@@ -97,12 +97,8 @@ class Kinematics:
         A⁻¹ comes from Pinocchio's ``computeMinverse`` (an ABA-like O(n) recursion, 18 µs here), not from
         factoring A (45 µs with LAPACK's Cholesky on the 34 × 34 matrix); Pinocchio fills its upper triangle.
         """
-        model, data = self.model, self.data
-        a_inv = pin.computeMinverse(model, data, q)
-        a_inv = np.triu(a_inv) + np.triu(a_inv, 1).T
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        pin.jacobianCenterOfMass(model, data, False)
+        a_inv = _symmetric_from_upper(pin.computeMinverse(self.model, self.data, q))
+        self._update_jacobians(q)
         return a_inv
 
     def update_joint_space(self, q: Array) -> Array:
@@ -111,13 +107,16 @@ class Kinematics:
         The joint-space baselines (``controller/baselines``) need A itself, not A⁻¹: Pinocchio's CRBA, which
         fills the upper triangle.
         """
+        a = _symmetric_from_upper(pin.crba(self.model, self.data, q))
+        self._update_jacobians(q)
+        return a
+
+    def _update_jacobians(self, q: Array) -> None:
+        """Joint Jacobians, frame placements and the CoM Jacobian at q (after a dynamics recursion at q)."""
         model, data = self.model, self.data
-        a = pin.crba(model, data, q)
-        a = np.triu(a) + np.triu(a, 1).T
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         pin.jacobianCenterOfMass(model, data, False)
-        return a
 
     def com_jacobian(self) -> Array:
         """CoM Jacobian (3 × n) after :meth:`update_dynamics`."""
@@ -130,3 +129,8 @@ class Kinematics:
     def contact_jacobian(self, frame_id: int) -> Array:
         """LOCAL contact Jacobian (6 × n) after :meth:`update_dynamics`."""
         return pin.getFrameJacobian(self.model, self.data, frame_id, LOCAL)
+
+
+def _symmetric_from_upper(m: Array) -> Array:
+    """The symmetric matrix whose upper triangle Pinocchio filled (CRBA, computeMinverse)."""
+    return np.triu(m) + np.triu(m, 1).T

@@ -8,6 +8,7 @@ refuses a file that turns it on, so nothing ever leaves loopback unless an endpo
 from __future__ import annotations
 
 import json
+import socket
 from pathlib import Path
 
 import zenoh
@@ -20,6 +21,18 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 class ZenohConfigError(WbcError):
     """A Zenoh settings file or endpoint override is unusable."""
+
+
+def free_port() -> int:
+    """A TCP port nobody listens on at 127.0.0.1 (for test and tool controllers beside one on 7447)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_endpoint() -> str:
+    """A loopback Zenoh endpoint nobody listens on, ``tcp/127.0.0.1:PORT``."""
+    return f"tcp/127.0.0.1:{free_port()}"
 
 
 def zenoh_file(role: str) -> Path:

@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
+from controller.zenoh_config import free_endpoint, free_port
 from server.app import AppOptions, StudioApp
 from server.bridge import client_config
 from server.browser import SCENE_CANVAS, SMALL_VIEWPORT, chromium
 from server.gizmos import GIZMO_SCALE_M
-from server.screenshot import free_port
 
 
 def project(camera: object, point: np.ndarray) -> np.ndarray:
@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m server.measure", description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0, help="length of the dragging run [s]")
     args = parser.parse_args(argv)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = free_endpoint()
     root = Path(__file__).resolve().parents[1]
     command = [sys.executable, "-m", "controller.cli", "controller", "--listen", endpoint]
     controller = subprocess.Popen(command, cwd=root, stdout=subprocess.DEVNULL)

@@ -8,21 +8,14 @@ the PNG.
 from __future__ import annotations
 
 import argparse
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from controller.zenoh_config import free_endpoint, free_port
 from server.app import AppOptions, StudioApp
 from server.browser import SCENE_CANVAS, chromium, pixel_stddev
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("path", type=Path, help="PNG to write")
     parser.add_argument("--wait", type=float, default=8.0, help="seconds of live data before the shot")
     args = parser.parse_args(argv)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = free_endpoint()
     root = Path(__file__).resolve().parents[1]
     command = [sys.executable, "-m", "controller.cli", "controller", "--listen", endpoint]
     controller = subprocess.Popen(command, cwd=root, stdout=subprocess.DEVNULL)

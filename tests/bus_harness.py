@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -22,13 +21,6 @@ from controller.zenoh_config import open_client
 ROOT = Path(__file__).resolve().parents[1]
 NICE = ("--nonrt-nice", "-5") if os.geteuid() == 0 else ()
 START_TIMEOUT_S = 120.0  # [s] a controller builds its model and spawns its worker (slow on a busy machine)
-
-
-def free_endpoint() -> str:
-    """A loopback TCP endpoint nobody listens on (other helpers' controllers use 7447)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def spawn_controller(endpoint: str, *extra: str, log: Path | None = None) -> subprocess.Popen[bytes]:

@@ -68,7 +68,7 @@ def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> Non
 
 def test_cli_controller_prints_a_status_line_and_stops(capsys: pytest.CaptureFixture[str]) -> None:
     from controller.cli import main
-    from tests.bus_harness import free_endpoint
+    from controller.zenoh_config import free_endpoint
 
     endpoint = free_endpoint()  # not 7447: other controllers may be running on this machine
     args = ["controller", "--duration", "1.2", "--nonrt", "thread", "--no-spin", "--listen", endpoint]

@@ -24,12 +24,12 @@ import pytest
 import zenoh
 
 from controller.client import Controller
+from controller.zenoh_config import free_endpoint
 from tests.bus_harness import (
     ROOT,
     client,
     collect,
     connect,
-    free_endpoint,
     newest,
     put,
     record,

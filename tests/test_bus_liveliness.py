@@ -12,11 +12,11 @@ from typing import Any
 
 import zenoh
 
+from controller.zenoh_config import free_endpoint
 from tests.bus_harness import (
     START_TIMEOUT_S,
     client,
     connect,
-    free_endpoint,
     newest,
     spawn_controller,
     stop_controller,

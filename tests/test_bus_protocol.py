@@ -19,6 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controller.assembly import Assembly
+from controller.command_decoding import decode_command
 from controller.commands import CommandBuilder
 from controller.config_reply import catalog, config_reply, presets
 from controller.errors import WbcError
@@ -35,7 +36,6 @@ from controller.protocol import (
     TargetCommand,
     TaskEntry,
     WeightCommand,
-    decode_command,
 )
 from controller.serve import load_settings, merge
 from controller.sim import Sim

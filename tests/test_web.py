@@ -13,7 +13,6 @@ import json
 import os
 import queue
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -27,6 +26,7 @@ import numpy as np
 import pytest
 import zenoh
 
+from controller.zenoh_config import free_endpoint, free_port
 from server.app import AppOptions, StudioApp
 from server.browser import (
     SCENE_CANVAS,
@@ -41,12 +41,6 @@ from server.gizmos import GIZMO_SCALE_M
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "comanplus"
 SCENE = SCENE_CANVAS
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _require_browser() -> None:
@@ -119,7 +113,7 @@ class Controller:
     """``wbc-studio controller`` as a child process on a fixed endpoint (restartable on the same one)."""
 
     def __init__(self) -> None:
-        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        self.endpoint = free_endpoint()
         self.process: subprocess.Popen[bytes] | None = None
 
     def start(self) -> None:
@@ -166,7 +160,7 @@ def probe(controller: Controller) -> Iterator[Probe]:
 
 @pytest.fixture(scope="module")
 def studio(controller: Controller, probe: Probe) -> Iterator[StudioApp]:
-    app = StudioApp(AppOptions(port=_free_port(), connect=controller.endpoint))
+    app = StudioApp(AppOptions(port=free_port(), connect=controller.endpoint))
     app.start()
     try:
         end = time.monotonic() + 30
@@ -340,7 +334,7 @@ def test_lost_controller_shows_a_banner_and_a_restart_clears_it(
 
 
 def test_bare_command_serves_the_page_and_ctrl_c_stops_both() -> None:
-    port, endpoint = _free_port(), f"tcp/127.0.0.1:{_free_port()}"
+    port, endpoint = free_port(), free_endpoint()
     command = [sys.executable, "-m", "controller.cli", "--port", str(port), "--listen", endpoint]
     studio = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

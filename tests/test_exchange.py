@@ -28,6 +28,7 @@ from controller.sim import Sim
 from controller.snapshot_codec import SnapshotChannel, SnapshotCodec
 from tests.hammer import PAYLOAD, WRITE_GAP_S, read_loop, write_loop
 
+HAMMER_MAX_S = 10.0  # [s] upper bound of the in-process hammer until it overlaps a write
 HAMMER_S = 1.0  # [s]
 
 
@@ -78,15 +79,17 @@ def test_latest_reference_swap_is_never_torn() -> None:
 
 def test_seqlock_reader_in_this_process_never_sees_a_torn_payload() -> None:
     buffer = SeqlockBuffer.create(PAYLOAD)
-    writer = mp.get_context("spawn").Process(target=write_loop, args=(buffer.name, HAMMER_S + 0.5))
+    writer = mp.get_context("spawn").Process(target=write_loop, args=(buffer.name, HAMMER_MAX_S + 0.5))
     writer.start()
     try:
         while buffer.version() == 0:  # the child is importing numpy
             time.sleep(0.01)
         out = np.empty(PAYLOAD)
         accepted = busy = torn_accepted = torn_naive = 0
-        end = time.monotonic() + HAMMER_S
-        while time.monotonic() < end:
+        start = time.monotonic()
+        # At least HAMMER_S, and on until the unchecked copy has caught a write in progress (on a quiet
+        # machine that can take longer), at most HAMMER_MAX_S.
+        while (now := time.monotonic() - start) < HAMMER_S or (torn_naive == 0 and now < HAMMER_MAX_S):
             version = buffer.read(out)
             if version is None:
                 busy += 1
@@ -97,6 +100,7 @@ def test_seqlock_reader_in_this_process_never_sees_a_torn_payload() -> None:
             np.copyto(out, buffer.payload)  # the same copy without the sequence check
             torn_naive += not np.all(out == out[0])
     finally:
+        writer.terminate()  # it writes for HAMMER_MAX_S; the reader has seen enough
         writer.join()
         buffer.close()
         buffer.unlink()

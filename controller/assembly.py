@@ -119,6 +119,8 @@ def assemble(
         wrench_cost=ctl.wrench_cost,
         qp_eps_abs=ctl.qp_eps_abs,
         qp_max_iter=ctl.qp_max_iter,
+        capture_gain=ctl.capture_gain,
+        capture_margin=ctl.capture_margin,
     )
     ordered = sorted(tasks, key=lambda t: t.priority)  # the controller's order
     try:

@@ -43,6 +43,12 @@ _INF = 1e20
 #: minimiser) so that max h ≤ 10⁷ — the top weight of eq. 21 — keeps the floor at ~10⁻¹⁰; H_{m+1} then
 #: becomes ≥ 10⁻⁴, which leaves F_c within ~10⁻² N of its optimum at eps_abs = 10⁻⁶.
 COST_SCALE_MAX = 1e7
+#: proxsuite's inner iterations per outer one [-]. Its default (1500, or our max_iter) let a QP that cannot
+#: be solved — the robot falling — take 20 000 iterations and 0.25–1.1 s per tick (measured, max_iter 200).
+INNER_ITERATIONS = 10
+#: Outer iterations allowed while the solves keep failing [-]: warm-started, a solvable problem needs 2–11
+#: (measured over scenarios #1–#3); a failing one then costs ~5 ms instead of ~180 ms per tick.
+RECOVERY_ITERATIONS = 5
 _SOLVED = (
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED,
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE,
@@ -98,7 +104,18 @@ class TaskOrientedQp:
         wrench_cost: str = "resulting",
         eps_abs: float = 1e-6,
         max_iter: int = 200,
+        bounded_rows: Sequence[int] = (),
     ) -> None:
+        """Args:
+        tasks: tasks in priority order.
+        contacts: active plane contacts.
+        torque_lower, torque_upper: Γ_min, Γ_max (k,) [N·m].
+        wrench_cost: one of WRENCH_COSTS.
+        eps_abs: proxsuite's absolute tolerance.
+        max_iter: proxsuite's iteration cap.
+        bounded_rows: stacked task rows (amendable ones) whose ẍ^opt gets bounds that change every tick
+            (``row_lower``/``row_upper`` of :meth:`solve`; the capture-point limits of ``capture.py``).
+        """
         if wrench_cost not in WRENCH_COSTS:
             raise ValueError(f"unknown wrench_cost {wrench_cost!r}; allowed: {', '.join(WRENCH_COSTS)}")
         self.tasks = tuple(tasks)
@@ -135,17 +152,23 @@ class TaskOrientedQp:
         for idx, lim in limits:
             limit_rows.extend(amend_pos[r] for r in idx)
             limit_vals.extend([lim] * len(idx))
+        unknown = [r for r in bounded_rows if r not in amend_pos]
+        if unknown:
+            raise ValueError(f"bounded rows {unknown} are not amendable task rows")
+        self._bounded = np.asarray([amend_pos[r] for r in bounded_rows], dtype=np.intp)
         self._limit_rows = np.asarray(limit_rows, dtype=np.intp)
         self._limit_vals = np.asarray(limit_vals, dtype=float)
         self.n_eq = 6 if self.n_c > 0 else 0
-        self.n_in = self._cc.shape[0] + k + self._limit_rows.size
+        self.n_in = self._cc.shape[0] + k + self._limit_rows.size + self._bounded.size
         self._qp = proxsuite.proxqp.dense.QP(self.n_var, self.n_eq, self.n_in)
         self._qp.settings.eps_abs = eps_abs
         self._qp.settings.eps_rel = 0.0
+        self.max_iter = max_iter
         self._qp.settings.max_iter = max_iter
-        self._qp.settings.max_iter_in = max_iter
+        self._qp.settings.max_iter_in = INNER_ITERATIONS
         self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self._initialised = False
+        self._solved_last = True
         #: Solves retried with a fresh preconditioner (see :meth:`solve`).
         self.retries = 0
         #: Factor applied to every weight before solving (see COST_SCALE_MAX).
@@ -162,8 +185,8 @@ class TaskOrientedQp:
         self._u = np.full(self.n_in, _INF)
         if self._limit_rows.size:
             n0 = self._cc.shape[0] + k
-            self._u[n0:] = self._limit_vals
-            self._l[n0:] = -self._limit_vals
+            self._u[n0 : n0 + self._limit_rows.size] = self._limit_vals
+            self._l[n0 : n0 + self._limit_rows.size] = -self._limit_vals
         self._g_wrench: Array | None = None
         self._g_reference = np.zeros((self.n_var, start))
         # per-snapshot matrices
@@ -246,9 +269,9 @@ class TaskOrientedQp:
         c[:n_cc] = terms.c_contact
         k = self._t_rho.shape[0]
         c[n_cc : n_cc + k] = self._t_rho
-        if self._limit_rows.size:
-            c[n_cc + k :] = 0.0
-            c[n_cc + k + np.arange(self._limit_rows.size), self._limit_rows] = 1.0
+        c[n_cc + k :] = 0.0
+        selected = np.concatenate([self._limit_rows, self._bounded])  # constant, then per-tick bounds
+        c[n_cc + k + np.arange(selected.size), selected] = 1.0
         self._snapshot = snap
 
     # ---- per-tick -------------------------------------------------------------------------------
@@ -259,6 +282,8 @@ class TaskOrientedQp:
         drift: Array,
         h: Array,
         contact_drift: Array,
+        row_lower: Array | None = None,
+        row_upper: Array | None = None,
     ) -> QpResult:
         """Assemble the vectors of this tick and solve, warm-started.
 
@@ -268,6 +293,7 @@ class TaskOrientedQp:
             drift: c_i over all task rows (Σd,) (fresh this tick).
             h: b + g (n,) (fresh this tick).
             contact_drift: J̇_c q̇ (c,) (fresh this tick).
+            row_lower, row_upper: this tick's bounds on the ``bounded_rows`` (None: unbounded).
         """
         new_matrices = snap is not self._snapshot or self._weights_changed
         if new_matrices:
@@ -288,6 +314,9 @@ class TaskOrientedQp:
         upper[:n_cc] = self._dc - self._cc @ f0
         upper[n_cc : n_cc + k] = self.tau_hi - gamma0
         lower[n_cc : n_cc + k] = self.tau_lo - gamma0
+        if self._bounded.size:
+            lower[self.n_in - self._bounded.size :] = -_INF if row_lower is None else row_lower
+            upper[self.n_in - self._bounded.size :] = _INF if row_upper is None else row_upper
         qp = self._qp
         if not self._initialised:
             qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
@@ -300,7 +329,7 @@ class TaskOrientedQp:
             qp.update(g=g, l=lower, u=upper, update_preconditioner=False)
         qp.solve()
         info = qp.results.info
-        if info.status not in _SOLVED:
+        if info.status not in _SOLVED and self._solved_last:
             # The preconditioner is only refreshed at init (updating it costs ~200 µs); when the active set
             # changes a lot (a CoP reaching its bound) the stale one can stall the solver. Retry once on a
             # fresh solver, cold, with a preconditioner computed for this very problem — measured: 5
@@ -314,6 +343,9 @@ class TaskOrientedQp:
         x = qp.results.x
         solved = status == _SOLVED[0]
         ok = (solved or status == _SOLVED[1]) and math.isfinite(float(x.sum()))
+        if ok != self._solved_last:  # leaving or entering a run of failures
+            qp.settings.max_iter = self.max_iter if ok else RECOVERY_ITERATIONS
+        self._solved_last = ok
         if ok:
             self._x_prev = x.copy()
         rho = self._x_prev
@@ -335,6 +367,8 @@ class TaskOrientedQp:
         self._snapshot = None
         self._x_prev = np.zeros(self.n_var)
         self._qp = _fresh_like(self._qp, self.n_var, self.n_eq, self.n_in)
+        self._qp.settings.max_iter = self.max_iter
+        self._solved_last = True
 
 
 def _fresh_like(old: proxsuite.proxqp.dense.QP, n: int, n_eq: int, n_in: int) -> proxsuite.proxqp.dense.QP:

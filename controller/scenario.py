@@ -124,6 +124,8 @@ class ControllerSpec:
     qp_eps_abs: float = 1e-6  # proxsuite absolute tolerance
     qp_max_iter: int = 200  # proxsuite iteration cap
     method: str = "proposed"  # one of METHODS
+    capture_gain: float = 0.0  # [1/s] capture-point limits on the CoM task (capture.py); 0: off
+    capture_margin: float = 0.005  # [m] capture point kept this far inside the feet's CoP box
 
 
 @dataclass(frozen=True)
@@ -469,6 +471,8 @@ def _controller(table: _Table) -> ControllerSpec:
         qp_eps_abs=table.number("qp_eps_abs", d.qp_eps_abs, gt=0.0),
         qp_max_iter=table.integer("qp_max_iter", d.qp_max_iter),
         method=table.string("method", d.method, METHODS),
+        capture_gain=table.number("capture_gain", d.capture_gain, ge=0.0),
+        capture_margin=table.number("capture_margin", d.capture_margin, ge=0.0),
     )
 
 

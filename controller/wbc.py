@@ -22,8 +22,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from controller.capture import CaptureRegion, support_region
 from controller.contacts import PlaneContact, stacked_rows
 from controller.dynamics import DynamicsSnapshot, compute_snapshot
+from controller.errors import WbcError
 from controller.kinematics import Kinematics
 from controller.linalg import Decomposition
 from controller.qp import TaskOrientedQp
@@ -41,6 +43,8 @@ class ControllerSettings:
     wrench_cost: str = "resulting"
     qp_eps_abs: float = 1e-6
     qp_max_iter: int = 200
+    capture_gain: float = 0.0  # [1/s] γ of the capture-point limits on the CoM task (capture.py); 0: off
+    capture_margin: float = 0.005  # [m] the capture point keeps this far inside the feet's CoP box
 
 
 @dataclass(frozen=True)
@@ -105,6 +109,9 @@ class WholeBodyController:
         self.kin_nonrt = Kinematics(model)
         self.torque_limit = np.asarray(torque_limit, dtype=float)
         self._neg_limit = -self.torque_limit
+        self.stack = TaskStack(self.tasks)
+        self._capture_rows = self._capture_rows_of(self.settings.capture_gain)
+        self._capture: CaptureRegion | None = None
         self.qp = TaskOrientedQp(
             self.tasks,
             self.contacts,
@@ -113,12 +120,23 @@ class WholeBodyController:
             wrench_cost=self.settings.wrench_cost,
             eps_abs=self.settings.qp_eps_abs,
             max_iter=self.settings.qp_max_iter,
+            bounded_rows=self._capture_rows,
         )
         self.qp.set_weights(task_weights, contact_weight)
         self._cc, self._dc = stacked_rows(self.contacts)
-        self.stack = TaskStack(self.tasks)
         self.task_slices = self.stack.slices
         self._last_torque = np.zeros(self.torque_limit.size)
+
+    def _capture_rows_of(self, gain: float) -> tuple[int, ...]:
+        """Stacked rows of the CoM task's x and y (the capture-point limits act on them), if enabled."""
+        if gain <= 0.0:
+            return ()
+        for task, rows in zip(self.tasks, self.stack.slices, strict=True):
+            if task.kind in ("com", "com_orientation") and task.amend:
+                selected = [rows.start + i for i, r in enumerate(task.rows) if r in (0, 1)]
+                if len(selected) == 2:
+                    return tuple(selected)
+        raise WbcError("capture_gain > 0 needs an amendable CoM task controlling x and y")
 
     # ---- configuration (applied between ticks) ----------------------------------------------------
     def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
@@ -177,7 +195,13 @@ class WholeBodyController:
         a_c = self.contact_drift()
         h = self.kin_rt.h
         drift = stack.drift - snap.j_phi @ h - snap.j_jbar_c @ a_c  # c_i, fresh every tick
-        result = self.qp.solve(snap, reference, drift, h, a_c)
+        lower = upper = None
+        if self._capture_rows:
+            if self._capture is None:  # the support as the robot stands at its first tick
+                s = self.settings
+                self._capture = support_region(self.kin_rt, self.contacts, s.capture_gain, s.capture_margin)
+            lower, upper = self._capture.bounds(self.kin_rt.com(), self.kin_rt.com_velocity())
+        result = self.qp.solve(snap, reference, drift, h, a_c, lower, upper)
         torque = np.minimum(result.torque, self.torque_limit)  # np.clip costs ~3× more here
         np.maximum(torque, self._neg_limit, out=torque)
         if not math.isfinite(float(torque.sum())):  # a sum is finite iff every entry is

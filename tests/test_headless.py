@@ -7,6 +7,7 @@ motions early so that a few simulated seconds exercise the same references.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -66,6 +67,42 @@ def test_paper1_tracks_the_com_and_hand_moves_without_failures(tmp_path: Path) -
         "actuated": 28,
         "mass_kg": pytest.approx(65.3, abs=0.5),
     }
+
+
+def early_paper2(tmp_path: Path, capture_gain: float | None = None) -> Path:
+    """paper-2 with the CoM move (±150 mm) at t = 0.5–4.5 s and the hand move at 5–7 s, 7 s long;
+    ``capture_gain`` overrides the scenario's."""
+    text = (config_dir() / "scenarios" / "paper-2.toml").read_text()
+    text = text.replace("duration = 20.0", "duration = 7.0", 1).replace(
+        "window = [9.0, 19.0]", "window = [0.4, 7.0]"
+    )
+    text = text.replace("start = 10.0", "start = 0.5").replace("start = 16.0", "start = 5.0")
+    if capture_gain is not None:
+        text = re.sub(r"(?m)^capture_gain = [0-9.]+", f"capture_gain = {capture_gain}", text)
+    path = tmp_path / "paper-2-early.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.slow
+def test_paper2_infeasible_com_command_is_amended_and_the_robot_stays_up(tmp_path: Path) -> None:
+    """±150 mm of CoM against ±75 mm CoP bounds: without the capture-point limits the robot falls;
+    with them the CoM stops over the support, the feet stay flat and every bound holds."""
+    fell = run(RunOptions(scenario=str(early_paper2(tmp_path, capture_gain=0.0))))
+    assert fell.summary["fell"]  # the one-tick QP alone tracks the command off the support
+    result = run(RunOptions(scenario=str(early_paper2(tmp_path))))
+    s = result.summary
+    assert not s["fell"]
+    assert s["qp"]["failures"] == 0
+    arrays = result.recorder.arrays()
+    com_x = arrays["com"][:, 0] - arrays["com"][0, 0]
+    assert com_x.max() < 0.075 and com_x.min() > -0.075  # stopped inside the feet's CoP bounds
+    assert arrays["com_target"][:, 0].max() - arrays["com_target"][0, 0] == pytest.approx(0.150, abs=1e-3)
+    for name in ("lfoot", "rfoot"):  # measured in MuJoCo: pressing, CoP within 1 mm of its bounds
+        contact = s["contacts"][name]
+        assert contact["fz_max"] < -30.0
+        assert -0.076 <= contact["cop_x"][0] and contact["cop_x"][1] <= 0.076
+    assert s["torque"]["violation_max_Nm"] < 1e-6
 
 
 def test_bad_scenario_is_one_clear_error_and_nothing_runs(

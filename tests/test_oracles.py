@@ -245,6 +245,34 @@ def test_qp_solution_meets_every_row_and_stays_dynamically_consistent(robot, see
 
 
 @pytest.mark.parametrize("seed", SEEDS)
+def test_bounded_task_rows_hold_in_the_realised_motion(robot, seed):
+    """The state-dependent limits on ẍ^opt (capture.py's, on CoM x and y) hold for the motion the KKT
+    system realises from the QP's Γ, and the other rows of oracle 4 still hold."""
+    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
+    q = robot.standing_q.copy()
+    v = np.random.default_rng(seed).normal(0, 0.2, robot.nv)
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    c, h, a_c = drifts(robot, tasks, contacts, q, v, snap)
+    limit = robot.torque_limits.copy()
+    qp = TaskOrientedQp(tasks, contacts, -limit, limit, bounded_rows=(0, 1))
+    qp.set_weights([1e7, 1e7, 1e3, 1e3, 1e3], 1.0)
+    ref = np.random.default_rng(500 + seed).normal(0, 3.0, c.size)
+    ref[:2] = (2.0, -2.0)  # [m/s²] asked for ...
+    lower, upper = np.array([-0.3, -0.5]), np.array([0.4, 0.1])  # ... and allowed
+    res = qp.solve(snap, ref, c, h, a_c, lower, upper)
+    assert res.ok, res.status
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    qdd, f_kkt = oracle.solve(res.torque)
+    com_xy = oracle.com_acceleration(qdd)[:2]
+    np.testing.assert_allclose(com_xy, res.xdd_opt[:2], atol=TOL)
+    assert np.all(com_xy >= lower - 1e-5) and np.all(com_xy <= upper + 1e-5)
+    np.testing.assert_allclose(com_xy, [0.4, -0.5], atol=1e-4)  # pressed against the bound nearest ẍ*
+    cc, dc = stacked_rows(tuple(contacts))
+    assert np.all(cc @ res.contact_wrench <= dc + 1e-5)
+    np.testing.assert_allclose(f_kkt, res.contact_wrench, atol=1e-6 * np.abs(f_kkt).max())
+
+
+@pytest.mark.parametrize("seed", SEEDS)
 def test_pseudo_inverse_resolution_breaks_dynamic_consistency(robot, seed):
     """Oracle 4 (second half): the pseudo-inverse J̃ misses task 1 measurably where ours is exact."""
     tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)

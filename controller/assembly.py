@@ -117,6 +117,7 @@ def assemble(
         decomposition=decomposition or ctl.decomposition,  # type: ignore[arg-type]
         resolution="dynamically_consistent",
         wrench_cost=ctl.wrench_cost,
+        wrench_scale=ctl.wrench_scale,
         qp_eps_abs=ctl.qp_eps_abs,
         qp_max_iter=ctl.qp_max_iter,
         capture_gain=ctl.capture_gain,

@@ -17,6 +17,7 @@ Rows of eq. 15 for one contact, written as C F ≤ d on F = [f_x f_y f_z m_x m_y
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,6 +127,31 @@ def stacked_rows(contacts: tuple[PlaneContact, ...]) -> tuple[Array, Array]:
         c[ROWS_PER_CONTACT * j : ROWS_PER_CONTACT * (j + 1), 6 * j : 6 * j + 6] = cj
         d[ROWS_PER_CONTACT * j : ROWS_PER_CONTACT * (j + 1)] = dj
     return c, d
+
+
+#: How the contact-wrench cost χ_{m+1} weighs each contact's components (see :func:`wrench_cost_weights`).
+WRENCH_SCALES: tuple[str, ...] = ("uniform", "bounds")
+
+
+def wrench_cost_weights(contacts: Sequence[PlaneContact], scale: str) -> Array:
+    """Diagonal of S_fᵀ W S_f (6N,): the weight of each wrench component in the cost ½ h_{m+1} ‖W^½ S_f F‖².
+
+    ``"uniform"``: W = I (the paper's H_{m+1} = I; f_z is never weighted). ``"bounds"``: each component
+    weighted by (b_ref / b)², b its contact's bound on it relative to |f_z| — μ for f_x, f_y and m_z, the CoP
+    half-widths for m_x (y) and m_y (x) — and b_ref the widest over the contacts: the widest contacts (the
+    feet) keep weight 1, a narrow one (the palm, μ 0.05 and ±5 mm) pays for the share of its bounds it uses,
+    so the cost no longer parks it on all of them at once.
+    """
+    if scale not in WRENCH_SCALES:
+        raise ValueError(f"unknown wrench scale {scale!r}; allowed: {', '.join(WRENCH_SCALES)}")
+    n = len(contacts)
+    mask = np.tile([1.0, 1.0, 0.0, 1.0, 1.0, 1.0], n)
+    if scale == "uniform" or n == 0:
+        return mask
+    bounds = np.array(
+        [[c.mu, c.mu, 1.0, max(map(abs, c.cop_y)), max(map(abs, c.cop_x)), c.mu] for c in contacts]
+    )
+    return mask * ((bounds.max(axis=0) / bounds) ** 2).reshape(-1)
 
 
 def tangential_selection(n_contacts: int) -> Array:

@@ -6,13 +6,14 @@ Decision variables ρ = [ẍ_1^opt … ẍ_m^opt (amendable tasks), F_c^opt (c)]
     Γ(ρ)   = T ρ + γ₀                         (eq. 12; γ₀ = Γ_gc plus the fixed, non-amendable tasks)
     F_c(ρ) = J̄_cᵀ Sᵀ Γ(ρ) − μ_c − p_c = E ρ + f₀                       (eq. 13, via J̄_cᵀ Sᵀ T_w)
 
-    minimise   ½ Σ_i (ρ_i − ẍ_i*)ᵀ H_i (ρ_i − ẍ_i*) + ½ h_{m+1} ‖S_f F_c(ρ)‖²            (eq. 9, 10)
+    minimise   ½ Σ_i (ρ_i − ẍ_i*)ᵀ H_i (ρ_i − ẍ_i*) + ½ h_{m+1} ‖W^½ S_f F_c(ρ)‖²       (eq. 9, 10)
     subject to G F_c^opt = 0                                                             (eq. 14)
                C_c F_c(ρ) ≤ d_c                 (contact rows, eq. 15)
                Γ_min ≤ Γ(ρ) ≤ Γ_max,  |ẍ_i^opt| ≤ ẍ_i^max   (torque and task-acceleration limits)
 
 ``wrench_cost="resulting"`` puts χ_{m+1} on the resulting wrench S_f F_c(ρ) (the stated intent: most
-stable CoP, least slipping); ``"literal"`` puts it on S_f F_c^opt as eq. 10 is printed. A force task
+stable CoP, least slipping); ``"literal"`` puts it on S_f F_c^opt as eq. 10 is printed. W = I is the
+paper's H_{m+1} = I; ``wrench_scale="bounds"`` weighs each component by how narrow its bound is. A force task
 (Remark 1) is weighted Λ_{i|p}⁻ᵀ H_i Λ_{i|p}⁻¹ so force and acceleration tasks share one cost.
 The cost is not normalised by the largest weight: proxsuite's absolute tolerance would then leave
 F_c newtons away from its optimum (design.md §3).
@@ -28,7 +29,7 @@ import numpy as np
 import proxsuite
 from numpy.typing import NDArray
 
-from controller.contacts import PlaneContact, stacked_rows, tangential_selection
+from controller.contacts import PlaneContact, stacked_rows, wrench_cost_weights
 from controller.dynamics import DynamicsSnapshot
 from controller.qp_terms import QpTerms, qp_terms
 from controller.tasks.task import Task
@@ -102,6 +103,7 @@ class TaskOrientedQp:
         torque_lower: Array,
         torque_upper: Array,
         wrench_cost: str = "resulting",
+        wrench_scale: str = "uniform",
         eps_abs: float = 1e-6,
         max_iter: int = 200,
         bounded_rows: Sequence[int] = (),
@@ -111,6 +113,7 @@ class TaskOrientedQp:
         contacts: active plane contacts.
         torque_lower, torque_upper: Γ_min, Γ_max (k,) [N·m].
         wrench_cost: one of WRENCH_COSTS.
+        wrench_scale: one of contacts.WRENCH_SCALES: W of the contact cost (``wrench_cost_weights``).
         eps_abs: proxsuite's absolute tolerance.
         max_iter: proxsuite's iteration cap.
         bounded_rows: stacked task rows (amendable ones) whose ẍ^opt gets bounds that change every tick
@@ -144,8 +147,7 @@ class TaskOrientedQp:
         self.n_c = 6 * len(self.contacts)
         self.n_var = self._amend.size + self.n_c
         self._cc, self._dc = stacked_rows(self.contacts)
-        self._pf = tangential_selection(len(self.contacts))
-        self._pf = self._pf.T @ self._pf  # S_fᵀ S_f (diagonal 0/1)
+        self._pf = np.diag(wrench_cost_weights(self.contacts, wrench_scale))  # S_fᵀ W S_f (diagonal)
         limit_rows: list[int] = []
         limit_vals: list[float] = []
         amend_pos = {r: i for i, r in enumerate(amend)}

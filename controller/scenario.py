@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import MappingProxyType
 
+from controller.contacts import WRENCH_SCALES
 from controller.errors import ConfigError, WbcError
 from controller.linalg import DECOMPOSITIONS
 from controller.qp import WRENCH_COSTS
@@ -120,6 +121,7 @@ class ControllerSpec:
     snapshot_every: int = 1  # [ticks] lock-step refresh period of the dynamics snapshot
     pipelined: bool = False  # lock-step: use each snapshot N ticks after its state (lockstep.py)
     wrench_cost: str = "resulting"  # one of WRENCH_COSTS (design.md §3, "Cost term m+1")
+    wrench_scale: str = "uniform"  # one of WRENCH_SCALES: W of the contact cost (wrench_cost_weights)
     decomposition: str = "cod"  # one of DECOMPOSITIONS
     qp_eps_abs: float = 1e-6  # proxsuite absolute tolerance
     qp_max_iter: int = 200  # proxsuite iteration cap
@@ -467,6 +469,7 @@ def _controller(table: _Table) -> ControllerSpec:
         snapshot_every=table.integer("snapshot_every", d.snapshot_every),
         pipelined=table.boolean("pipelined", d.pipelined),
         wrench_cost=table.string("wrench_cost", d.wrench_cost, WRENCH_COSTS),
+        wrench_scale=table.string("wrench_scale", d.wrench_scale, WRENCH_SCALES),
         decomposition=table.string("decomposition", d.decomposition, DECOMPOSITIONS),
         qp_eps_abs=table.number("qp_eps_abs", d.qp_eps_abs, gt=0.0),
         qp_max_iter=table.integer("qp_max_iter", d.qp_max_iter),

@@ -41,6 +41,7 @@ class ControllerSettings:
     decomposition: Decomposition = "cod"
     resolution: str = "dynamically_consistent"
     wrench_cost: str = "resulting"
+    wrench_scale: str = "uniform"  # W of the contact cost: contacts.WRENCH_SCALES
     qp_eps_abs: float = 1e-6
     qp_max_iter: int = 200
     capture_gain: float = 0.0  # [1/s] γ of the capture-point limits on the CoM task (capture.py); 0: off
@@ -118,6 +119,7 @@ class WholeBodyController:
             -self.torque_limit,
             self.torque_limit,
             wrench_cost=self.settings.wrench_cost,
+            wrench_scale=self.settings.wrench_scale,
             eps_abs=self.settings.qp_eps_abs,
             max_iter=self.settings.qp_max_iter,
             bounded_rows=self._capture_rows,

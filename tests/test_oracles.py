@@ -272,6 +272,43 @@ def test_bounded_task_rows_hold_in_the_realised_motion(robot, seed):
     np.testing.assert_allclose(f_kkt, res.contact_wrench, atol=1e-6 * np.abs(f_kkt).max())
 
 
+def palm_use(res, contacts) -> float:
+    """Largest share of its CoP bounds the palm's predicted wrench uses [-] (1: on a bound)."""
+    j = [c.name for c in contacts].index("lpalm")
+    f = res.contact_wrench[6 * j : 6 * j + 6]
+    return float(max(abs(f[3] / f[2]) / 0.005, abs(f[4] / f[2]) / 0.005))
+
+
+def test_bounds_scaled_wrench_cost_takes_the_palm_off_its_bounds_and_keeps_every_row(robot):
+    """With W = I the contact cost parks the narrow palm on its CoP bounds; weighed by its bounds
+    (wrench_scale="bounds") it uses a fraction of them, every row still holds and the feasible tasks stay
+    realised exactly in the KKT oracle's motion."""
+    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
+    q, v = robot.standing_q.copy(), np.zeros(robot.nv)
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    c, h, a_c = drifts(robot, tasks, contacts, q, v, snap)
+    limit = robot.torque_limits.copy()
+    oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
+    cc, dc = stacked_rows(tuple(contacts))
+    use = {}
+    for scale in ("uniform", "bounds"):
+        qp = TaskOrientedQp(tasks, contacts, -limit, limit, wrench_scale=scale)
+        qp.set_weights([1e7, 1e7, 1e3, 1e3, 1e3], 1.0)
+        res = qp.solve(snap, np.zeros(c.size), c, h, a_c)  # stand still
+        assert res.ok, res.status
+        assert np.all(cc @ res.contact_wrench <= dc + 1e-5)
+        qdd, f_kkt = oracle.solve(res.torque)
+        np.testing.assert_allclose(f_kkt, res.contact_wrench, atol=1e-6 * np.abs(f_kkt).max())
+        for t, s in zip(tasks, snap.task_slices, strict=True):
+            np.testing.assert_allclose(
+                task_acceleration(oracle, t, qdd), res.xdd_opt[s], atol=TOL, err_msg=t.name
+            )
+        assert np.abs(res.xdd_opt).max() < 1e-2  # standing still: barely amended
+        use[scale] = palm_use(res, contacts)
+    assert use["uniform"] > 0.99  # on a bound
+    assert use["bounds"] < 0.6
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_pseudo_inverse_resolution_breaks_dynamic_consistency(robot, seed):
     """Oracle 4 (second half): the pseudo-inverse J̃ misses task 1 measurably where ours is exact."""

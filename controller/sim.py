@@ -64,6 +64,7 @@ class Sim:
         self._site_ids = {
             name: mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_SITE, name) for name in robot.frame_ids
         }
+        self._wrench_index: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.reset()
 
     @property
@@ -104,7 +105,9 @@ class Sim:
 
     def apply(self, tau: np.ndarray) -> None:
         """Set the joint torques (k,) [N·m] for the next steps, clipped to the actuator ranges."""
-        np.clip(tau, self._ctrl_low, self._ctrl_high, out=self._data.ctrl)
+        ctrl = self._data.ctrl
+        np.minimum(tau, self._ctrl_high, out=ctrl)  # np.clip costs ~3× more on 28 entries
+        np.maximum(ctrl, self._ctrl_low, out=ctrl)
 
     def step(self) -> None:
         """Advance one timestep (``model.opt.timestep`` [s])."""
@@ -120,35 +123,36 @@ class Sim:
     def contact_wrenches(self, frames: Sequence[str]) -> dict[str, np.ndarray]:
         """Measured wrench (6,) = (f [N], m [N·m]) the robot applies on the environment at each contact site.
 
-        Sums every MuJoCo contact whose robot geom belongs to the site's body; expressed in the site's
-        frame, moments about the site's origin.
+        The external (contact) force MuJoCo's constraint solver put on the site's body — every contact of
+        its geoms — from ``cfrc_ext`` (``mj_rnePostConstraint``: one C call, ~2 µs, where summing
+        ``mj_contactForce`` per contact in Python cost ~120 µs a tick); expressed in the site's frame, moments
+        about the site's origin, negated (the robot on the environment). After :meth:`step` it belongs to
+        the state the step started from.
 
         Raises:
             ModelError: For a frame that is not a site of the model; the message lists the sites.
         """
-        unknown = [name for name in frames if name not in self._site_ids]
-        if unknown:
-            raise ModelError(
-                f"unknown contact frame '{unknown[0]}'; frames are: {', '.join(sorted(self._site_ids))}"
-            )
+        key = tuple(frames)
+        cached = self._wrench_index.get(key)
+        if cached is None:
+            unknown = [name for name in frames if name not in self._site_ids]
+            if unknown:
+                raise ModelError(
+                    f"unknown contact frame '{unknown[0]}'; frames are: {', '.join(sorted(self._site_ids))}"
+                )
+            sites = np.array([self._site_ids[name] for name in frames], dtype=int)
+            bodies = self._model.site_bodyid[sites]
+            cached = self._wrench_index[key] = (sites, bodies, self._model.body_rootid[bodies])
+        sites, bodies, roots = cached
         model, data = self._model, self._data
-        sites = np.array([self._site_ids[name] for name in frames], dtype=int)
-        count = data.ncon
-        forces = np.empty((count, 2, 3))  # (force, torque) of geom1 on geom2 in each contact frame
-        for i in range(count):
-            mujoco.mj_contactForce(model, data, i, forces[i].reshape(6))
-        axes = data.contact.frame[:count].reshape(count, 3, 3)  # rows: normal, tangent 1, tangent 2 (world)
-        on_geom2 = forces @ axes  # (ncon, 2, 3) force [N] and torque [N·m] in world axes
-        # wrench of each contact about the world origin (ncon, 6)
-        moment = _cross(data.contact.pos[:count], on_geom2[:, 0])
-        at_origin = np.concatenate([on_geom2[:, 0], moment + on_geom2[:, 1]], axis=1)
-        # the robot pushes the environment with +wrench when it is geom1, with −wrench when it is geom2
-        bodies = model.site_bodyid[sites][:, None]  # (s, 1)
-        sign = (model.geom_bodyid[data.contact.geom1[:count]] == bodies).astype(float)
-        sign -= model.geom_bodyid[data.contact.geom2[:count]] == bodies  # (s, ncon)
-        total = (sign @ at_origin).reshape(-1, 2, 3)  # (s, 2, 3) world axes, about the origin
-        total[:, 1] -= _cross(data.site_xpos[sites], total[:, 0])
-        in_site = total @ data.site_xmat[sites].reshape(-1, 3, 3)  # (s, 2, 3): Rᵀ f, Rᵀ m
+        mujoco.mj_rnePostConstraint(model, data)
+        ext = data.cfrc_ext[bodies].reshape(-1, 2, 3)  # (s, 2, 3): torque, force on the body, world axes,
+        force = ext[:, 1]  # about the subtree CoM of the body's root
+        on_body = np.empty((sites.size, 2, 3))
+        on_body[:, 0] = force
+        on_body[:, 1] = ext[:, 0] + _cross(data.subtree_com[roots] - data.site_xpos[sites], force)
+        in_site = on_body @ data.site_xmat[sites].reshape(-1, 3, 3)  # (s, 2, 3): Rᵀ f, Rᵀ m
+        in_site *= -1.0  # the environment pushes the body; we report the robot pushing the environment
         return {name: in_site[i].reshape(6) for i, name in enumerate(frames)}
 
 

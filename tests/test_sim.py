@@ -115,19 +115,31 @@ def test_measured_wrenches_carry_the_weight(floor_robot: RobotModel) -> None:
         assert abs(cop[1]) < 0.055
 
 
-def test_measured_wrenches_equal_mujoco_external_forces(floor_robot: RobotModel) -> None:
-    """Independent reference: MuJoCo's cfrc_ext (force on the body, about the root's subtree CoM)."""
+def test_measured_wrenches_equal_the_sum_of_mujocos_contact_forces(floor_robot: RobotModel) -> None:
+    """Independent reference: every MuJoCo contact of the site's body, one ``mj_contactForce`` at a time
+    (force of geom1 on geom2 in the contact frame), summed about the site in the site's axes."""
     sim = Sim(floor_robot)
     _pd_hold(sim, 50)
     wrenches = sim.contact_wrenches(["lsole", "rsole"])
     model, data = sim.model, sim.data
-    mujoco.mj_rnePostConstraint(model, data)
     for name, wrench in wrenches.items():
         site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
         body = model.site_bodyid[site]
-        torque, force = data.cfrc_ext[body][:3], data.cfrc_ext[body][3:]
-        point = data.subtree_com[model.body_rootid[body]]
-        moment_at_site = torque + np.cross(point - data.site_xpos[site], force)
+        force, moment, count = np.zeros(3), np.zeros(3), 0
+        for i in range(data.ncon):
+            contact = data.contact[i]
+            owner = model.geom_bodyid[[contact.geom1, contact.geom2]] == body
+            sign = int(owner[0]) - int(owner[1])
+            if sign == 0:
+                continue
+            local = np.zeros(6)
+            mujoco.mj_contactForce(model, data, i, local)
+            axes = contact.frame.reshape(3, 3)  # rows: normal, tangents (world)
+            f, m = sign * (local[:3] @ axes), sign * (local[3:] @ axes)  # the robot on the environment
+            force += f
+            moment += m + np.cross(contact.pos - data.site_xpos[site], f)
+            count += 1
+        assert count >= 3  # a flat sole touches at its corners
         rot = data.site_xmat[site].reshape(3, 3)
-        expected = -np.concatenate([rot.T @ force, rot.T @ moment_at_site])  # on the environment
+        expected = np.concatenate([rot.T @ force, rot.T @ moment])
         np.testing.assert_allclose(wrench, expected, atol=1e-9 * np.abs(expected).max())

@@ -172,6 +172,10 @@ class WholeBodyController:
     def hold_targets(self, q: Array, v: Array) -> list[TaskTarget]:
         """Targets holding every task at its value at (q, q̇)."""
         self.measure(q, v)
+        if self._capture_rows and self._capture is None:  # the support where the robot first stands: an
+            # error here is a start-up error, not one in the RT loop (a reset returns to the same stance)
+            s = self.settings
+            self._capture = support_region(self.kin_rt, self.contacts, s.capture_gain, s.capture_margin)
         return self.stack.hold_targets(self.kin_rt)
 
     def contact_drift(self) -> Array:
@@ -199,7 +203,7 @@ class WholeBodyController:
         drift = stack.drift - snap.j_phi @ h - snap.j_jbar_c @ a_c  # c_i, fresh every tick
         lower = upper = None
         if self._capture_rows:
-            if self._capture is None:  # the support as the robot stands at its first tick
+            if self._capture is None:  # never held: the support as the robot stands at this tick
                 s = self.settings
                 self._capture = support_region(self.kin_rt, self.contacts, s.capture_gain, s.capture_margin)
             lower, upper = self._capture.bounds(self.kin_rt.com(), self.kin_rt.com_velocity())

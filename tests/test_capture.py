@@ -16,11 +16,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from controller.assembly import assemble, load_spec
 from controller.capture import GRAVITY, CaptureRegion, support_region
 from controller.contacts import PlaneContact
 from controller.errors import WbcError
 from controller.kinematics import Kinematics
 from controller.model import load_robot
+from controller.scenario import config_dir
 
 HEIGHT = 0.75  # [m] CoM above the support
 OMEGA = math.sqrt(GRAVITY / HEIGHT)  # [1/s]
@@ -110,3 +112,12 @@ def test_support_box_is_the_feet_cop_rectangles_shrunk_by_the_margin():
         support_region(kin, [palm], gain=3.0, margin=0.005)
     with pytest.raises(WbcError, match="leaves no support region"):
         support_region(kin, feet, gain=3.0, margin=0.2)
+
+
+def test_capture_limits_without_an_amendable_com_task_are_refused_when_the_scenario_is_assembled(tmp_path):
+    text = (config_dir() / "scenarios" / "paper-2.toml").read_text()
+    path = tmp_path / "no-com.toml"
+    path.write_text(text.replace('kind = "com"', 'kind = "com"\namend = false', 1))
+    spec, robot = load_spec(str(path))
+    with pytest.raises(WbcError, match="capture_gain > 0 needs an amendable CoM task"):
+        assemble(spec, robot)

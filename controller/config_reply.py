@@ -6,7 +6,9 @@ MuJoCo model and renders it from ``q``), the tasks with their workspace boxes, t
 weight presets and scenarios, and the state record's layout.
 
 Workspace boxes: a task's ``workspace`` from the scenario file, else its initial (held) position
-± :data:`DEFAULT_REACH_M`; target commands outside the box are rejected.
+± :data:`DEFAULT_REACH_M` — for the CoM, in x and y, the feet's CoP box shrunk by :func:`com_support_margin`
+instead: a CoM target beyond it cannot be held (the CoP would have to leave its bounds) and the robot
+would fall reaching for it. Target commands outside the box are rejected.
 """
 
 from __future__ import annotations
@@ -21,8 +23,10 @@ import mujoco
 import numpy as np
 
 from controller.assembly import METHODS_AVAILABLE, Assembly
+from controller.capture import GRAVITY, support_region
 from controller.contacts import ROW_NAMES
 from controller.errors import WbcError
+from controller.glide import COP_SHIFT_FACTOR, MAX_COM_ACCEL_M_S2
 from controller.model import SCENES
 from controller.protocol import (
     COMMAND_KINDS,
@@ -49,6 +53,15 @@ from controller.tasks import TaskTarget
 #: Half-width of the default workspace box around a task's initial position, by task kind [m].
 DEFAULT_REACH_M: Mapping[str, float] = {"com": 0.15, "com_orientation": 0.15}
 DEFAULT_FRAME_REACH_M = 0.30  # [m] for frame positions (hands, feet, pose tasks)
+#: What a CoM target keeps from the edge of the feet's CoP box beyond the glide's own CoP shift [m].
+COM_SUPPORT_SLACK_M = 0.005
+
+
+def com_support_margin(com_height: float) -> float:
+    """How far inside the feet's CoP box a CoM target must stay [m]: the CoP shift of the glide that reaches
+    it (the LIPM's h·ẍ_d/g at the glide's peak acceleration times the measured COP_SHIFT_FACTOR: 19 mm at
+    h = 0.93 m) + :data:`COM_SUPPORT_SLACK_M`."""
+    return COP_SHIFT_FACTOR * com_height * MAX_COM_ACCEL_M_S2 / GRAVITY + COM_SUPPORT_SLACK_M
 
 
 def methods(asm: Assembly) -> tuple[str, ...]:
@@ -86,8 +99,25 @@ def workspaces(
         else:
             reach = DEFAULT_REACH_M.get(task.kind, DEFAULT_FRAME_REACH_M)
             centre = np.asarray(target.values[part], dtype=float)
-            boxes.append((tuple((centre - reach).tolist()), tuple((centre + reach).tolist())))
+            lower, upper = centre - reach, centre + reach
+            if task.kind in DEFAULT_REACH_M:
+                support = _support_xy(asm, float(centre[2]))
+                if support is not None:
+                    lower[:2], upper[:2] = support
+            boxes.append((tuple(lower.tolist()), tuple(upper.tolist())))
     return boxes
+
+
+def _support_xy(asm: Assembly, com_z: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The x, y box a CoM target may take (see the module docstring), or None without a contact on the ground.
+    Uses the controller's RT kinematics, which is at the held state when the config is built."""
+    kin = asm.controller.kin_rt
+    try:
+        ground = support_region(kin, asm.contacts, gain=1.0, margin=0.0)
+        region = support_region(kin, asm.contacts, 1.0, com_support_margin(com_z - ground.support_z))
+    except WbcError:  # no sole on the ground, or feet too small for the margin: the generic box
+        return None
+    return region.lower.copy(), region.upper.copy()
 
 
 def _position_part(task: Any) -> int | None:

@@ -12,8 +12,9 @@ Orientation rows glide in world rotation vectors δ about the start orientation:
 with the distance so that the peak speed (1.875·Δ/T) and the peak acceleration ((10/√3)·Δ/T²) of a
 rest-to-rest glide stay below :data:`MAX_SPEED_M_S`, :data:`MAX_ACCEL_M_S2` (positions) and
 :data:`MAX_RATE_RAD_S`, :data:`MAX_ANGULAR_ACCEL_RAD_S2` (orientations), and is at least
-:data:`MIN_DURATION_S`. The acceleration bound matters for the CoM: its ẍ_d moves the ZMP by z·ẍ_d/g
-(0.3 m/s² at z = 0.93 m: 28 mm, well inside the soles' ±50 mm).
+:data:`MIN_DURATION_S`. The acceleration bound matters for the CoM: its ẍ_d moves the CoP by h·ẍ_d/g in the
+LIPM, and on this robot by ~1.8× that (measured: 51 mm at 0.3 m/s² where the LIPM says 28 mm; a glide of
+±41 mm rolled the feet onto their edges), so CoM tasks glide at :data:`MAX_COM_ACCEL_M_S2`.
 """
 
 from __future__ import annotations
@@ -34,8 +35,12 @@ MIN_DURATION_S = 0.2  # [s] shortest glide
 MAX_SPEED_M_S = 0.25  # [m/s] peak speed of a rest-to-rest position glide
 MAX_RATE_RAD_S = 1.0  # [rad/s] peak angular rate of a rest-to-rest orientation glide
 MAX_ACCEL_M_S2 = 0.3  # [m/s²] peak acceleration of a rest-to-rest position glide
+MAX_COM_ACCEL_M_S2 = 0.1  # [m/s²] the same for the CoM rows of com and com_orientation tasks
+#: Measured ratio of the CoP shift a CoM acceleration causes on this robot to the LIPM's h·c̈/g [-].
+COP_SHIFT_FACTOR = 2.0
 MAX_ANGULAR_ACCEL_RAD_S2 = 2.0  # [rad/s²] peak angular acceleration of a rest-to-rest orientation glide
 _PEAK = 1.875  # peak of ds/dτ of the rest-to-rest quintic 10τ³ − 15τ⁴ + 6τ⁵
+_COM_KINDS = ("com", "com_orientation")
 _PEAK_ACCEL = 10.0 / math.sqrt(3.0)  # peak of |d²s/dτ²| of the same quintic
 
 
@@ -115,7 +120,9 @@ def start_glide(task: Task, current: TaskTarget, goal: Sequence[Array | None], t
             speed, accel = MAX_RATE_RAD_S, MAX_ANGULAR_ACCEL_RAD_S2
         else:
             delta = end - value  # [m] or [rad]
-            speed, accel = MAX_SPEED_M_S, MAX_ACCEL_M_S2
+            speed = MAX_SPEED_M_S
+            com = part is task.parts[0] and task.kind in _COM_KINDS
+            accel = MAX_COM_ACCEL_M_S2 if com else MAX_ACCEL_M_S2
         distance = float(np.linalg.norm(delta))
         duration = max(duration, _PEAK * distance / speed, math.sqrt(_PEAK_ACCEL * distance / accel))
         offsets.append(delta)

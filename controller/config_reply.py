@@ -6,9 +6,10 @@ MuJoCo model and renders it from ``q``), the tasks with their workspace boxes, t
 weight presets and scenarios, and the state record's layout.
 
 Workspace boxes: a task's ``workspace`` from the scenario file, else its initial (held) position
-± :data:`DEFAULT_REACH_M` — for the CoM, in x and y, the feet's CoP box shrunk by :func:`com_support_margin`
-instead: a CoM target beyond it cannot be held (the CoP would have to leave its bounds) and the robot
-would fall reaching for it. Target commands outside the box are rejected.
+± :data:`DEFAULT_FRAME_REACH_M`, and for the CoM :data:`COM_REACH_BELOW_M` … :data:`COM_REACH_ABOVE_M`
+around it, in x and y also within the feet's CoP box shrunk by :func:`com_support_margin`: a CoM target
+beyond that cannot be held (the CoP would have to leave its bounds) and the robot would fall reaching for
+it. Target commands outside the box are rejected.
 """
 
 from __future__ import annotations
@@ -51,7 +52,13 @@ from controller.state_record import QP_STATUSES, StateLayout, value_width
 from controller.tasks import TaskTarget
 
 #: Half-width of the default workspace box around a task's initial position, by task kind [m].
-DEFAULT_REACH_M: Mapping[str, float] = {"com": 0.15, "com_orientation": 0.15}
+#: The default CoM box around the initial CoM, below and above it per axis (x, y, z) [m]. Measured on scenario
+#: #1 (the left palm on the wall), CoM commands gliding there one axis at a time: x ±0.05, y ±0.05 and
+#: z −0.05 … +0.01 hold; y −0.18 (the arm's reach from the wall) and z +0.02 or more (near-straight legs with
+#: the palm held) topple the robot. Scenario files open it with a task's ``workspace``.
+COM_REACH_BELOW_M = np.array([0.05, 0.05, 0.05])
+COM_REACH_ABOVE_M = np.array([0.05, 0.05, 0.01])
+_COM_KINDS = ("com", "com_orientation")
 DEFAULT_FRAME_REACH_M = 0.30  # [m] for frame positions (hands, feet, pose tasks)
 #: What a CoM target keeps from the edge of the feet's CoP box beyond the glide's own CoP shift [m].
 COM_SUPPORT_SLACK_M = 0.005
@@ -97,13 +104,15 @@ def workspaces(
         elif spec is not None and spec.workspace is not None:
             boxes.append(spec.workspace)
         else:
-            reach = DEFAULT_REACH_M.get(task.kind, DEFAULT_FRAME_REACH_M)
             centre = np.asarray(target.values[part], dtype=float)
-            lower, upper = centre - reach, centre + reach
-            if task.kind in DEFAULT_REACH_M:
+            if task.kind in _COM_KINDS:
+                lower, upper = centre - COM_REACH_BELOW_M, centre + COM_REACH_ABOVE_M
                 support = _support_xy(asm, float(centre[2]))
                 if support is not None:
-                    lower[:2], upper[:2] = support
+                    np.maximum(lower[:2], support[0], out=lower[:2])
+                    np.minimum(upper[:2], support[1], out=upper[:2])
+            else:
+                lower, upper = centre - DEFAULT_FRAME_REACH_M, centre + DEFAULT_FRAME_REACH_M
             boxes.append((tuple(lower.tolist()), tuple(upper.tolist())))
     return boxes
 

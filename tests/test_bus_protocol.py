@@ -296,8 +296,15 @@ def test_default_com_workspace_is_the_feet_support_less_the_glides_cop_shift(
     height = held[0].values[0][2] - soles[:, 2].max()
     margin = 2.0 * height * 0.1 / 9.81 + 0.005
     half = np.array([0.075, 0.05])  # the soles' CoP bounds [m]
-    np.testing.assert_allclose(lo[:2], soles[:, :2].min(axis=0) - half + margin, atol=1e-6)
-    np.testing.assert_allclose(hi[:2], soles[:, :2].max(axis=0) + half - margin, atol=1e-6)
+    start = np.asarray(held[0].values[0])
+    below, above = np.array([0.05, 0.05, 0.05]), np.array([0.05, 0.05, 0.01])  # the documented reach
+    support_lo = soles[:, :2].min(axis=0) - half + margin
+    support_hi = soles[:, :2].max(axis=0) + half - margin
+    expected_lo = [*np.maximum(start[:2] - below[:2], support_lo), start[2] - below[2]]
+    expected_hi = [*np.minimum(start[:2] + above[:2], support_hi), start[2] + above[2]]
+    np.testing.assert_allclose(lo, expected_lo, atol=1e-6)
+    np.testing.assert_allclose(hi, expected_hi, atol=1e-6)
+    assert support_hi[0] - start[0] < 0.06  # the support alone stops x at ~51 mm (the old box: 150)
     inside = [float(hi[0]) - 1e-3, float(held[0].values[0][1]), float(held[0].values[0][2])]
     beyond = [float(hi[0]) + 0.02, *inside[1:]]  # the CoM over the toes: cannot be held
     assert isinstance(decode_command("target", json.dumps({"task": "com", "position": inside}).encode(), cat),

@@ -93,6 +93,7 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     result["pipelined"] = pipelined
     result["snapshot_worker"] = worker is not None
     result["worker_wait_s"] = snapshots.waited_s
+    result["sim_diverged_at_s"] = sim.diverged_at
     return RunResult(asm, rec, result)
 
 
@@ -123,8 +124,8 @@ def _loop(
         com = ctl.kin_rt.com()  # at the state this tick controlled, like the task errors
         com_target = targets[com_index].values[0] if com_index is not None else None
         rec.record(state.t, out, meas, com, com_target, nonrt_ms, tick - snap.tick)
-        if not np.isfinite(com).all() or com[2] < com0 - FALL_DROP_M:
-            return True
+        if not np.isfinite(com).all() or com[2] < com0 - FALL_DROP_M or sim.diverged_at:
+            return True  # fallen, or MuJoCo reset a diverged state to qpos0 (Sim.step): nothing after counts
         now = time.perf_counter()
         if progress is not None and now - last_report > 0.5:
             progress(state.t, duration)

@@ -71,8 +71,8 @@ class _Recording:
             self.com0 = float(com[2])
         target = info.targets[self.com_index].values[0] if self.com_index is not None else None
         self.recorder.record(info.state.t, info.output, measured, com, target, info.nonrt_ms, info.age_ticks)
-        if not np.isfinite(com).all() or com[2] < self.com0 - FALL_DROP_M:
-            self.fell = True
+        if not np.isfinite(com).all() or com[2] < self.com0 - FALL_DROP_M or sim.diverged_at:
+            self.fell = True  # fallen, or MuJoCo reset a diverged state to qpos0: the run means nothing after
             ctx.request_stop()
 
 

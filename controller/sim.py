@@ -65,6 +65,10 @@ class Sim:
             name: mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_SITE, name) for name in robot.frame_ids
         }
         self._wrench_index: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        #: Sim times [s] of the steps at which MuJoCo found the state diverged and reset it (:meth:`step`).
+        self.diverged_at: list[float] = []
+        self._bad = 0  # MuJoCo's divergence warnings counted so far
+        self._warnings = self._data.warning.number  # a live view of every warning's count
         self.reset()
 
     @property
@@ -84,7 +88,9 @@ class Sim:
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Reset to the standing posture (or ``q``, Pinocchio convention) at rest, zero torque, t = 0."""
-        mujoco.mj_resetData(self._model, self._data)
+        mujoco.mj_resetData(self._model, self._data)  # also zeroes MuJoCo's warning counters
+        self.diverged_at = []
+        self._bad = 0
         if q is None:
             self._data.qpos[:] = self.robot.standing_qpos
             # The IK puts soles and palm exactly on their surfaces (distance 0), where MuJoCo's contact
@@ -110,8 +116,19 @@ class Sim:
         np.maximum(ctrl, self._ctrl_low, out=ctrl)
 
     def step(self) -> None:
-        """Advance one timestep (``model.opt.timestep`` [s])."""
-        mujoco.mj_step(self._model, self._data)
+        """Advance one timestep (``model.opt.timestep`` [s]).
+
+        When the state blows up (NaN, Inf or huge qpos, qvel or qacc — a fallen robot under large torques),
+        MuJoCo warns and silently resets its data to the model's qpos0, a posture the controller never
+        asked for; the sim time of each such step is appended to :attr:`diverged_at`.
+        """
+        data = self._data
+        t = data.time
+        mujoco.mj_step(self._model, data)
+        bad = int(self._warnings[_DIVERGENCE].sum())  # ~1.6 µs (a loop over the warnings: ~4.4)
+        if bad != self._bad:
+            self._bad = bad
+            self.diverged_at.append(float(t))
 
     def com(self) -> np.ndarray:
         """World position of the robot's centre of mass at the current state [m] (3,)."""
@@ -154,6 +171,13 @@ class Sim:
         in_site = on_body @ data.site_xmat[sites].reshape(-1, 3, 3)  # (s, 2, 3): Rᵀ f, Rᵀ m
         in_site *= -1.0  # the environment pushes the body; we report the robot pushing the environment
         return {name: in_site[i].reshape(6) for i, name in enumerate(frames)}
+
+
+#: MuJoCo's warnings for a diverged state: NaN, Inf or huge qpos, qvel, qacc.
+_DIVERGENCE = np.array(
+    [mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC],
+    dtype=np.intp,
+)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

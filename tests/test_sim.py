@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pinocchio as pin
@@ -143,3 +145,20 @@ def test_measured_wrenches_equal_the_sum_of_mujocos_contact_forces(floor_robot: 
         rot = data.site_xmat[site].reshape(3, 3)
         expected = np.concatenate([rot.T @ force, rot.T @ moment])
         np.testing.assert_allclose(wrench, expected, atol=1e-9 * np.abs(expected).max())
+
+
+def test_a_diverged_state_is_reported_not_silently_reset(
+    floor_robot: RobotModel, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """MuJoCo resets a blown-up state to qpos0 with only a warning; Sim records when it happened."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working directory
+    sim = Sim(floor_robot)
+    sim.step()
+    assert sim.diverged_at == []
+    sim.data.qvel[:] = 1e12  # [rad/s, m/s] no controller asks for this
+    t = sim.time
+    sim.step()
+    assert sim.diverged_at == [pytest.approx(t)]
+    np.testing.assert_allclose(sim.data.qpos[:3], floor_robot.mj_model.qpos0[:3], atol=1e-2)  # base at qpos0
+    sim.reset()
+    assert sim.diverged_at == []

@@ -73,9 +73,10 @@ class CaptureRegion:
 
 
 def support_region(
-    kin: Kinematics, contacts: Sequence[PlaneContact], gain: float, margin: float
+    kin: Kinematics, contacts: Sequence[PlaneContact], margin: float, gain: float = 0.0
 ) -> CaptureRegion:
-    """The box of the supporting contacts' CoP rectangles at the state of ``kin`` (after a kinematics update).
+    """The box of the supporting contacts' CoP rectangles at the state of ``kin`` (after a kinematics update),
+    shrunk by ``margin`` [m]; ``gain`` γ [1/s] is only needed for :meth:`CaptureRegion.bounds`.
 
     Raises:
         WbcError: If no contact is a support (normal within 10° of vertical), or the margin empties the box.

@@ -120,13 +120,13 @@ def workspaces(
 def _support_xy(asm: Assembly, com_z: float) -> tuple[np.ndarray, np.ndarray] | None:
     """The x, y box a CoM target may take (see the module docstring), or None without a contact on the ground.
     Uses the controller's RT kinematics, which is at the held state when the config is built."""
-    kin = asm.controller.kin_rt
     try:
-        ground = support_region(kin, asm.contacts, gain=1.0, margin=0.0)
-        region = support_region(kin, asm.contacts, 1.0, com_support_margin(com_z - ground.support_z))
-    except WbcError:  # no sole on the ground, or feet too small for the margin: the generic box
+        ground = support_region(asm.controller.kin_rt, asm.contacts, margin=0.0)
+    except WbcError:  # no sole on the ground: the generic box
         return None
-    return region.lower.copy(), region.upper.copy()
+    margin = com_support_margin(com_z - ground.support_z)
+    lower, upper = ground.lower + margin, ground.upper - margin
+    return (lower, upper) if (lower < upper).all() else None  # feet too small for the margin: generic
 
 
 def _position_part(task: Any) -> int | None:

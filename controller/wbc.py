@@ -172,11 +172,14 @@ class WholeBodyController:
     def hold_targets(self, q: Array, v: Array) -> list[TaskTarget]:
         """Targets holding every task at its value at (q, q̇)."""
         self.measure(q, v)
-        if self._capture_rows and self._capture is None:  # the support where the robot first stands: an
-            # error here is a start-up error, not one in the RT loop (a reset returns to the same stance)
-            s = self.settings
-            self._capture = support_region(self.kin_rt, self.contacts, s.capture_gain, s.capture_margin)
+        if self._capture_rows and self._capture is None:  # an error here is a start-up error, not one in
+            self._capture = self._support()  # the RT loop (a reset returns to the same stance)
         return self.stack.hold_targets(self.kin_rt)
+
+    def _support(self) -> CaptureRegion:
+        """The capture-point region where the robot stands now (after :meth:`measure`)."""
+        s = self.settings
+        return support_region(self.kin_rt, self.contacts, margin=s.capture_margin, gain=s.capture_gain)
 
     def contact_drift(self) -> Array:
         """J̇_c q̇ stacked over the contacts (c,), after :meth:`measure`."""
@@ -204,8 +207,7 @@ class WholeBodyController:
         lower = upper = None
         if self._capture_rows:
             if self._capture is None:  # never held: the support as the robot stands at this tick
-                s = self.settings
-                self._capture = support_region(self.kin_rt, self.contacts, s.capture_gain, s.capture_margin)
+                self._capture = self._support()
             lower, upper = self._capture.bounds(self.kin_rt.com(), self.kin_rt.com_velocity())
         result = self.qp.solve(snap, reference, drift, h, a_c, lower, upper)
         torque = np.minimum(result.torque, self.torque_limit)  # np.clip costs ~3× more here

@@ -111,6 +111,15 @@ def drifts(robot, tasks, contacts, q, v, snap):
     return jdq - snap.j_phi @ kin.h - snap.j_jbar_c @ a_c, kin.h, a_c
 
 
+def standing_problem(robot, v):
+    """Table 1 on both soles and the palm at the standing posture with velocity v: the QP's inputs
+    (tasks, contacts, q, snapshot, (c, h, J̇_c q̇))."""
+    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
+    q = robot.standing_q.copy()
+    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    return tasks, contacts, q, snap, drifts(robot, tasks, contacts, q, v, snap)
+
+
 def torque_from(snap, u, f_opt):
     return snap.t_tasks @ u + snap.t_w @ f_opt
 
@@ -220,11 +229,8 @@ def test_dc_inverse_of_s_nc_is_phi_s_w_pinv(robot, seed):
 def test_qp_solution_meets_every_row_and_stays_dynamically_consistent(robot, seed):
     """Oracle 4: at the QP solution every inequality row holds, G F_c^opt = 0, and applying Γ in the KKT
     system realises ẍ^opt exactly for every (feasible) task."""
-    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
-    q = robot.standing_q.copy()
     v = np.random.default_rng(seed).normal(0, 0.2, robot.nv)
-    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
-    c, h, a_c = drifts(robot, tasks, contacts, q, v, snap)
+    tasks, contacts, q, snap, (c, h, a_c) = standing_problem(robot, v)
     limit = robot.torque_limits.copy()
     qp = TaskOrientedQp(tasks, contacts, -limit, limit)
     qp.set_weights([1e7, 1e7, 1e3, 1e3, 1e3], 1.0)
@@ -248,11 +254,8 @@ def test_qp_solution_meets_every_row_and_stays_dynamically_consistent(robot, see
 def test_bounded_task_rows_hold_in_the_realised_motion(robot, seed):
     """The state-dependent limits on ẍ^opt (capture.py's, on CoM x and y) hold for the motion the KKT
     system realises from the QP's Γ, and the other rows of oracle 4 still hold."""
-    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
-    q = robot.standing_q.copy()
     v = np.random.default_rng(seed).normal(0, 0.2, robot.nv)
-    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
-    c, h, a_c = drifts(robot, tasks, contacts, q, v, snap)
+    tasks, contacts, q, snap, (c, h, a_c) = standing_problem(robot, v)
     limit = robot.torque_limits.copy()
     qp = TaskOrientedQp(tasks, contacts, -limit, limit, bounded_rows=(0, 1))
     qp.set_weights([1e7, 1e7, 1e3, 1e3, 1e3], 1.0)
@@ -283,10 +286,8 @@ def test_bounds_scaled_wrench_cost_takes_the_palm_off_its_bounds_and_keeps_every
     """With W = I the contact cost parks the narrow palm on its CoP bounds; weighed by its bounds
     (wrench_scale="bounds") it uses a fraction of them, every row still holds and the feasible tasks stay
     realised exactly in the KKT oracle's motion."""
-    tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
-    q, v = robot.standing_q.copy(), np.zeros(robot.nv)
-    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
-    c, h, a_c = drifts(robot, tasks, contacts, q, v, snap)
+    v = np.zeros(robot.nv)
+    tasks, contacts, q, snap, (c, h, a_c) = standing_problem(robot, v)
     limit = robot.torque_limits.copy()
     oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
     cc, dc = stacked_rows(tuple(contacts))

@@ -12,14 +12,20 @@ rebuilds: plots cleared, gizmos seeded from the controller's current targets.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import viser
 
+from controller.zenoh_config import free_endpoint, free_port
 from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT, Bridge, Poll
 from server.gizmos import TargetGizmos
 from server.panels import Panels
@@ -230,3 +236,21 @@ class StudioApp:
                 pass
         finally:
             self.stop()
+
+
+@contextmanager
+def local_studio() -> Iterator[tuple[StudioApp, str]]:
+    """A controller process and a studio in this process, both on free loopback ports (the screenshot and the
+    measurement scripts): yields the started app and the controller's Zenoh endpoint; stops both on exit."""
+    endpoint = free_endpoint()
+    root = Path(__file__).resolve().parents[1]
+    command = [sys.executable, "-m", "controller.cli", "controller", "--listen", endpoint]
+    controller = subprocess.Popen(command, cwd=root, stdout=subprocess.DEVNULL)
+    app = StudioApp(AppOptions(port=free_port(), connect=endpoint))
+    try:
+        app.start()
+        yield app, endpoint
+    finally:
+        app.stop()
+        controller.terminate()
+        controller.wait(timeout=20)

@@ -86,3 +86,30 @@ def canvas_stddev(page: Any) -> float:
     """Grey-level standard deviation of a screenshot of the 3-D canvas only."""
     box = page.locator(SCENE_CANVAS).bounding_box()
     return pixel_stddev(page.screenshot(clip=box))
+
+
+def open_live_page(context: Any, url: str, timeout_ms: float = 120_000) -> Any:
+    """A new page on the studio at ``url``, once the 3-D scene is drawn and the status says the controller
+    is alive."""
+    page = context.new_page()
+    page.goto(url)
+    page.wait_for_selector(SCENE_CANVAS, timeout=timeout_ms)
+    page.get_by_text("controller alive").first.wait_for(timeout=timeout_ms)
+    return page
+
+
+def project(camera: Any, point: np.ndarray) -> np.ndarray:
+    """Pixel (u, v) of a world point [m] in a viser client's camera (OpenCV axes, vertical fov), to drive
+    the mouse onto a gizmo."""
+    w, x, y, z = camera.wxyz
+    rot = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    p = rot.T @ (point - camera.position)
+    height, width = camera.image_height, camera.image_width
+    focal = 0.5 * height / np.tan(0.5 * camera.fov)
+    return np.array([0.5 * width + focal * p[0] / p[2], 0.5 * height + focal * p[1] / p[2]])

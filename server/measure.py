@@ -13,50 +13,24 @@ Chromium and drags the CoM gizmo's z arrow up and down by 10 mm every 0.5 s for 
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import zenoh
 
-from controller.zenoh_config import free_endpoint, free_port
-from server.app import AppOptions, StudioApp
+from server.app import local_studio
 from server.bridge import client_config
-from server.browser import SCENE_CANVAS, SMALL_VIEWPORT, chromium
+from server.browser import SCENE_CANVAS, SMALL_VIEWPORT, chromium, open_live_page, project
 from server.gizmos import GIZMO_SCALE_M
-
-
-def project(camera: object, point: np.ndarray) -> np.ndarray:
-    """Pixel (u, v) of a world point [m] in a viser client's camera (OpenCV axes, vertical fov)."""
-    w, x, y, z = camera.wxyz  # type: ignore[attr-defined]
-    rot = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    p = rot.T @ (point - camera.position)  # type: ignore[attr-defined]
-    height, width = camera.image_height, camera.image_width  # type: ignore[attr-defined]
-    focal = 0.5 * height / np.tan(0.5 * camera.fov)  # type: ignore[attr-defined]
-    return np.array([0.5 * width + focal * p[0] / p[2], 0.5 * height + focal * p[1] / p[2]])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m server.measure", description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0, help="length of the dragging run [s]")
     args = parser.parse_args(argv)
-    endpoint = free_endpoint()
-    root = Path(__file__).resolve().parents[1]
-    command = [sys.executable, "-m", "controller.cli", "controller", "--listen", endpoint]
-    controller = subprocess.Popen(command, cwd=root, stdout=subprocess.DEVNULL)
-    app = StudioApp(AppOptions(port=free_port(), connect=endpoint))
-    session = zenoh.open(client_config(endpoint))
-    try:
+    with local_studio() as (app, endpoint), zenoh.open(client_config(endpoint)) as session:
         states = session.declare_subscriber("wbc/comanplus/state", zenoh.handlers.RingChannel(64))
-        app.start()
         while app.built is None or app.link != "alive":
             time.sleep(0.1)
         dtype = app.built.config.dtype
@@ -70,10 +44,7 @@ def main(argv: list[str] | None = None) -> int:
             return np.frombuffer(last.payload.to_bytes(), dtype=dtype)[0]
 
         with chromium(SMALL_VIEWPORT) as context:
-            page = context.new_page()
-            page.goto(app.url)
-            page.wait_for_selector(SCENE_CANVAS, timeout=120_000)
-            page.get_by_text("controller alive").first.wait_for(timeout=120_000)
+            page = open_live_page(context, app.url)
             gizmo = next(g for g in app.built.gizmos.gizmos if g.group.key == "com")
             camera = list(app.server.get_clients().values())[-1].camera  # type: ignore[union-attr]
             origin = np.asarray(gizmo.handle.position, dtype=float)
@@ -120,11 +91,6 @@ def main(argv: list[str] | None = None) -> int:
             f"drag -> controller target: {len(latencies)} drags registered, "
             f"p50 {np.percentile(lat, 50):.1f} ms, p90 {np.percentile(lat, 90):.1f} ms"
         )
-    finally:
-        app.stop()
-        session.close()
-        controller.terminate()
-        controller.wait(timeout=20)
     return 0
 
 

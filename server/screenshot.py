@@ -8,14 +8,12 @@ the PNG.
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from controller.zenoh_config import free_endpoint, free_port
-from server.app import AppOptions, StudioApp
-from server.browser import SCENE_CANVAS, chromium, pixel_stddev
+from server.app import local_studio
+from server.browser import chromium, open_live_page, pixel_stddev
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,18 +21,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("path", type=Path, help="PNG to write")
     parser.add_argument("--wait", type=float, default=8.0, help="seconds of live data before the shot")
     args = parser.parse_args(argv)
-    endpoint = free_endpoint()
-    root = Path(__file__).resolve().parents[1]
-    command = [sys.executable, "-m", "controller.cli", "controller", "--listen", endpoint]
-    controller = subprocess.Popen(command, cwd=root, stdout=subprocess.DEVNULL)
-    app = StudioApp(AppOptions(port=free_port(), connect=endpoint))
-    try:
-        app.start()
+    with local_studio() as (app, _):
         with chromium() as context:
-            page = context.new_page()
-            page.goto(app.url)
-            page.wait_for_selector(SCENE_CANVAS, timeout=120_000)
-            page.get_by_text("controller alive").first.wait_for(timeout=120_000)
+            page = open_live_page(context, app.url)
             close = page.locator("button.mantine-Notification-closeButton")
             for i in range(close.count()):
                 close.nth(i).click()
@@ -43,10 +32,6 @@ def main(argv: list[str] | None = None) -> int:
         args.path.parent.mkdir(parents=True, exist_ok=True)
         args.path.write_bytes(png)
         print(f"wrote {args.path} (grey-level std {pixel_stddev(png):.1f})")
-    finally:
-        app.stop()
-        controller.terminate()
-        controller.wait(timeout=20)
     return 0
 
 

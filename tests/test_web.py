@@ -35,6 +35,8 @@ from server.browser import (
     canvas_stddev,
     chromium,
     chromium_path,
+    open_live_page,
+    project,
 )
 from server.gizmos import GIZMO_SCALE_M
 
@@ -174,11 +176,7 @@ def studio(controller: Controller, probe: Probe) -> Iterator[StudioApp]:
 
 @pytest.fixture(scope="module")
 def page(browser: Any, studio: StudioApp) -> Any:
-    page = browser.new_page()
-    page.goto(studio.url)
-    page.wait_for_selector(SCENE, timeout=60_000)
-    page.get_by_text("controller alive").first.wait_for(timeout=30_000)
-    return page
+    return open_live_page(browser, studio.url, timeout_ms=60_000)
 
 
 def _number_input(page: Any, label: str) -> Any:
@@ -228,23 +226,6 @@ def _wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
         time.sleep(0.05)
 
 
-def _project(camera: Any, point: np.ndarray) -> np.ndarray:
-    """Pixel (u, v) of a world point in the client's camera (OpenCV convention, vertical fov)."""
-    w, x, y, z = camera.wxyz
-    rot = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    p = rot.T @ (point - camera.position)
-    focal = 0.5 * camera.image_height / np.tan(0.5 * camera.fov)
-    return np.array(
-        [0.5 * camera.image_width + focal * p[0] / p[2], 0.5 * camera.image_height + focal * p[1] / p[2]]
-    )
-
-
 def test_dragging_the_com_gizmo_moves_the_target_and_the_com(
     page: Any, studio: StudioApp, probe: Probe
 ) -> None:
@@ -264,7 +245,7 @@ def test_dragging_the_com_gizmo_moves_the_target_and_the_com(
     # grab the z arrow of the translation gizmo on its shaft and pull it down by 40 mm
     grab = origin + np.array([0.0, 0.0, 0.6 * GIZMO_SCALE_M])
     drop = grab + np.array([0.0, 0.0, -0.04])
-    a, b = _project(camera, grab) / scale, _project(camera, drop) / scale
+    a, b = project(camera, grab) / scale, project(camera, drop) / scale
     moved = lambda r: float(r["task.com.goal"][2]) < start_goal[2] - 0.01  # noqa: E731
     record = None
     for _ in range(3):  # on a loaded machine a stale link hides the gizmo for a moment: drag again
@@ -297,11 +278,8 @@ def test_dragging_the_com_gizmo_moves_the_target_and_the_com(
 
 
 def test_two_pages_follow_the_same_robot(browser: Any, page: Any, studio: StudioApp, probe: Probe) -> None:
-    second = browser.new_page()
+    second = open_live_page(browser, studio.url, timeout_ms=60_000)
     try:
-        second.goto(studio.url)
-        second.wait_for_selector(SCENE, timeout=60_000)
-        second.get_by_text("controller alive").first.wait_for(timeout=30_000)
         box = _number_input(page, "H3 trunk_ori")
         box.fill("4")
         box.press("Enter")

@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from controller.contacts import PlaneContact
+from controller.contacts import ContactError, PlaneContact
 from controller.errors import ConfigError
 from controller.methods import MethodError, MultiMethodController
 from controller.model import RobotModel, load_robot
@@ -34,7 +34,7 @@ class Assembly:
     weights: WeightSet
     method: str
     tasks: tuple[Task, ...]
-    contacts: tuple[PlaneContact, ...]
+    contacts: tuple[PlaneContact, ...]  # as the scenario gives them; controller.contacts are backed off
     torque_limit: np.ndarray
     controller: MultiMethodController
     targets: TargetGenerator
@@ -109,10 +109,14 @@ def assemble(
         PlaneContact(c.name, c.frame, robot.frame_id(c.frame), c.mu, c.fz_max, c.cop_x, c.cop_y)
         for c in spec.contacts
     )
+    ctl = spec.controller
+    try:  # the controller's bounds, tightened by the back-off; the run is checked against the paper's
+        held = tuple(c.backed_off(ctl.cop_backoff, ctl.fz_backoff) for c in contacts)
+    except ContactError as exc:
+        raise ConfigError(spec.source, "controller.cop_backoff", str(exc)) from exc
     limit = robot.torque_limits.copy()
     for joint, value in spec.torque_limits.items():
         limit[robot.joint_names.index(joint)] = value
-    ctl = spec.controller
     settings = ControllerSettings(
         decomposition=decomposition or ctl.decomposition,  # type: ignore[arg-type]
         resolution="dynamically_consistent",
@@ -128,7 +132,7 @@ def assemble(
         controller = MultiMethodController(
             robot.pin_model,
             tasks,
-            contacts,
+            held,
             limit,
             [weight_set.tasks[t.name] for t in ordered],
             weight_set.contact,

@@ -18,13 +18,20 @@ Rows of eq. 15 for one contact, written as C F ≤ d on F = [f_x f_y f_z m_x m_y
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from controller.errors import WbcError
+
 Array = NDArray[np.float64]
+
+
+class ContactError(WbcError):
+    """An invalid contact definition or margin."""
+
 
 #: Names of the 11 rows of :meth:`PlaneContact.rows`, in order.
 ROW_NAMES: tuple[str, ...] = (
@@ -87,6 +94,38 @@ class PlaneContact:
         d = np.zeros(ROWS_PER_CONTACT)
         d[0] = self.fz_max
         return c, d
+
+    def backed_off(self, cop_m: float, fz_n: float) -> PlaneContact:
+        """The same contact with bounds tightened by a safety margin (not in the paper).
+
+        The controller's predicted wrench sits exactly on an active bound; the wrench the robot then
+        exerts differs by the model's errors (measured in MuJoCo: a sole's CoP 0.01 mm past ±75 mm, the
+        palm's f_z 0.25 N above ε). A controller built on the backed-off contact keeps that much in hand.
+
+        Args:
+            cop_m: every CoP bound moves this far towards the frame origin [m], ≥ 0.
+            fz_n: ε becomes ε − fz_n (press that much harder) [N], ≥ 0.
+
+        Raises:
+            ContactError: for a negative margin or one that would leave no CoP interval.
+        """
+        if cop_m < 0.0 or fz_n < 0.0:
+            raise ContactError(
+                f"contact {self.name!r}: back-off must be ≥ 0, got cop {cop_m} m and f_z {fz_n} N"
+            )
+        (xmin, xmax), (ymin, ymax) = self.cop_x, self.cop_y
+        narrowest = min(xmax - xmin, ymax - ymin) / 2.0
+        if cop_m >= narrowest:
+            raise ContactError(
+                f"contact {self.name!r}: a CoP back-off of {cop_m} m leaves no CoP region; "
+                f"it must be < {narrowest:g} m (half its narrowest CoP interval)"
+            )
+        return replace(
+            self,
+            fz_max=self.fz_max - fz_n,
+            cop_x=(xmin + cop_m, xmax - cop_m),
+            cop_y=(ymin + cop_m, ymax - cop_m),
+        )
 
 
 def cop(wrenches: Array) -> tuple[Array, Array]:

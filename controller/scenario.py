@@ -128,6 +128,8 @@ class ControllerSpec:
     method: str = "proposed"  # one of METHODS
     capture_gain: float = 0.0  # [1/s] capture-point limits on the CoM task (capture.py); 0: off
     capture_margin: float = 0.005  # [m] capture point kept this far inside the feet's CoP box
+    cop_backoff: float = 0.0  # [m] the controller keeps every CoP this far inside its bounds
+    fz_backoff: float = 0.0  # [N] ... and every contact pressing this much harder than its ε
 
 
 @dataclass(frozen=True)
@@ -476,6 +478,8 @@ def _controller(table: _Table) -> ControllerSpec:
         method=table.string("method", d.method, METHODS),
         capture_gain=table.number("capture_gain", d.capture_gain, ge=0.0),
         capture_margin=table.number("capture_margin", d.capture_margin, ge=0.0),
+        cop_backoff=table.number("cop_backoff", d.cop_backoff, ge=0.0),
+        fz_backoff=table.number("fz_backoff", d.fz_backoff, ge=0.0),
     )
 
 

@@ -70,17 +70,27 @@ def test_paper1_tracks_the_com_and_hand_moves_without_failures(tmp_path: Path) -
 
 
 @pytest.mark.slow
-def test_paper1_palm_keeps_its_narrow_cop_bounds_with_the_bounds_scaled_wrench_cost(tmp_path: Path) -> None:
-    """With the paper's H_{m+1} = I the cost parks the palm on its ±5 mm CoP bounds and MuJoCo's measured
-    CoP wanders past them (6.7 mm); weighed by its bounds it stays inside, the tracking unchanged."""
+def test_paper1_passes_no_measured_bound_of_eq_15_where_the_papers_cost_lets_the_palm_pass_them(
+    tmp_path: Path,
+) -> None:
+    """Measured in MuJoCo: with the paper's H_{m+1} = I and no back-off the palm's CoP wanders past its
+    ±5 mm; with the shipped bounds-scaled cost and back-off no contact passes any bound, the tracking
+    unchanged."""
     path = early_paper1(tmp_path)
-    path.write_text(path.read_text().replace("[controller]\n", '[controller]\nwrench_scale = "bounds"\n', 1))
     s = run(RunOptions(scenario=str(path))).summary
     assert not s["fell"] and s["qp"]["failures"] == 0
     assert s["tasks"]["com"]["pos_error_mean"] < 0.045e-3
     assert s["tasks"]["rhand_pos"]["pos_error_mean"] < 0.281e-3
-    palm = s["contacts"]["lhand"]  # measured in MuJoCo
-    assert max(-palm["cop_x"][0], palm["cop_x"][1], -palm["cop_y"][0], palm["cop_y"][1]) <= 0.005
+    passed = {name: c["violation_max"] for name, c in s["contacts"].items()}
+    assert passed == dict.fromkeys(s["contacts"], 0.0)
+    text = path.read_text()
+    for setting in ('wrench_scale = "bounds"', "cop_backoff = 0.0005", "fz_backoff = 0.5"):
+        assert setting in text
+        text = text.replace(setting, "")
+    paper = tmp_path / "paper-1-uniform.toml"
+    paper.write_text(text)
+    palm = run(RunOptions(scenario=str(paper))).summary["contacts"]["lhand"]
+    assert max(-palm["cop_x"][0], palm["cop_x"][1], -palm["cop_y"][0], palm["cop_y"][1]) > 0.005
 
 
 def early_paper2(tmp_path: Path, capture_gain: float | None = None) -> Path:

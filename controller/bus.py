@@ -12,7 +12,8 @@ Threads (design.md §7, style habit 10):
 - the **bus thread** ``wbc-bus`` polls Zenoh FIFO channels with ``try_recv`` (no per-sample Python
   callbacks, which a busy interpreter delays by milliseconds): commands are validated here
   (:func:`~controller.command_decoding.decode_command`, never raises), built into callables and put on
-  ``loop.commands``; rejections and the RT side's outcomes become events; config queries are answered
+  ``loop.commands``; rejections, the RT side's outcomes, QP failures and a diverged simulation become
+  events; config queries are answered
   from precomputed bytes.
 
 Nothing mutable is shared: the RT thread hands over commands through the loop's queue and outcomes come back
@@ -85,6 +86,8 @@ class Bus:
         self._qp_failures = 0  # QP failures seen by the RT thread
         self._qp_reported = 0
         self._qp_reported_at = 0.0
+        self._divergences: list[float] = []  # the loop's ctx.divergences (appended by the RT thread only)
+        self._divergences_reported = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._outbox: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
@@ -148,6 +151,7 @@ class Bus:
         """Per-tick hook: publish the state every ``state_every`` ticks."""
         if not info.output.qp_ok:
             self._qp_failures += 1
+        self._divergences = ctx.divergences
         if info.tick % self.state_every or not self.publishing:
             return
         start = time.perf_counter_ns()
@@ -225,6 +229,16 @@ class Bus:
                 )
                 self.publish_event(event("qp_failure", "", "", message))
                 self._qp_reported, self._qp_reported_at = count, now
+        while self._divergences_reported < len(self._divergences):
+            t = self._divergences[self._divergences_reported]
+            self._divergences_reported += 1
+            busy = True
+            message = (
+                f"the simulation diverged at t = {t:.3f} s (MuJoCo found NaN or huge positions, velocities "
+                "or accelerations and reset its state); the robot was reset to the standing posture, "
+                "targets held, scenario stopped"
+            )
+            self.publish_event(event("sim_diverged", "", "", message))
         return busy
 
     def receive(self, key: str, payload: bytes) -> None:

@@ -163,12 +163,17 @@ class CommandBuilder:
             if action == "stop_scenario":
                 gen.stop_motions(t)
                 return "scenario stopped: motions under way finish, later ones are dropped"
-            ctl, sim = ctx.controller, ctx.sim
-            sim.reset()
-            state = sim.state()
-            gen.hold(ctl.hold_targets(state.q, state.v))
-            gen.clear_motions()
-            ctl.qp.reset()
-            return "reset to the standing posture, targets held, scenario stopped"
+            return stand(ctx)
 
         return apply
+
+
+def stand(ctx: LoopContext) -> str:
+    """Reset the robot to the standing posture, hold every task there, stop the scenario (RT thread)."""
+    ctl, sim, gen = ctx.controller, ctx.sim, ctx.targets
+    sim.reset()
+    state = sim.state()
+    gen.hold(ctl.hold_targets(state.q, state.v))
+    gen.clear_motions()
+    ctl.qp.reset()
+    return "reset to the standing posture, targets held, scenario stopped"

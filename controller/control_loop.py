@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 
+from controller.commands import stand
 from controller.dynamics import DynamicsSnapshot
 from controller.errors import WbcError
 from controller.loop_options import Command, LoopContext, LoopError, LoopOptions, TickHook, TickInfo
@@ -190,7 +191,7 @@ class ControlLoop:
         max_age, every = o.adopt_max_age, o.adopt_every
         adopted_at = -every
         snap = previous = pending = first
-        prefetch = o.prefetch
+        prefetch, reset_on_divergence = o.prefetch, o.reset_on_divergence
         tick, late_total, qp_failures = 0, 0, 0
         origin = clock()
         if pacer is not None:
@@ -214,6 +215,9 @@ class ControlLoop:
                 if not ctx.paused:  # paused: the controller runs on the frozen state, the sim waits
                     sim.apply(out.torque)
                     sim.step()
+                    if sim.diverged_at and reset_on_divergence:  # MuJoCo put the robot at qpos0
+                        ctx.divergences.append(sim.diverged_at[-1])
+                        stand(ctx)
                 nonrt_ms = snap.compute_ns * 1e-6 if snap is not previous else math.nan
                 previous = snap
                 info = None

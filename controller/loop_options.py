@@ -81,6 +81,10 @@ class LoopOptions:
         adopt_max_age: ... unless the snapshot in use is this old [ticks]: then take the newest anyway.
         status_every: Ticks per status window (the status line, rate and percentiles) [ticks].
         ring_ticks: Ticks of timing kept in the ring buffer [ticks].
+        reset_on_divergence: When MuJoCo finds the simulated state diverged (it then resets its data to
+            qpos0, a posture nobody asked for: ``Sim.step``), reset the robot to the standing posture as the
+            reset command does and log the sim time in :attr:`LoopContext.divergences` (the live controller).
+            False leaves it to the caller (headless runs count it as a fall).
     """
 
     source: AssemblySource = field(default_factory=AssemblySource)
@@ -102,6 +106,7 @@ class LoopOptions:
     adopt_max_age: int = 10
     status_every: int = 1000
     ring_ticks: int = 1 << 17
+    reset_on_divergence: bool = False
 
     def validate(self) -> None:
         """Raise :class:`LoopError` naming the first invalid option and what is allowed."""
@@ -181,6 +186,9 @@ class LoopContext:
         self.late_ticks = 0  # ticks that ended after their period so far (updated by the RT thread)
         #: True: the sim is frozen (no torque applied, no step); the controller and the hook keep running.
         self.paused = False
+        #: Sim times [s] at which the simulation diverged and the loop reset the robot to standing
+        #: (``LoopOptions.reset_on_divergence``); appended by the RT thread only.
+        self.divergences: list[float] = []
 
 
 Command = Callable[[LoopContext], None]

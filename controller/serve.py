@@ -109,7 +109,8 @@ class ControllerNode:
         settings.validate()
         self.settings = settings
         source = AssemblySource(settings.scenario, settings.weights, settings.method, settings.decomposition)
-        self.loop = ControlLoop(replace(loop_options, source=source))
+        # a diverged sim (MuJoCo resets it to qpos0) is reset to standing and reported as an event
+        self.loop = ControlLoop(replace(loop_options, source=source, reset_on_divergence=True))
         asm = self.loop.assembly
         asm.targets.clear_motions()  # stand and hold until start_scenario
         state = self.loop.sim.state()

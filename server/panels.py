@@ -239,7 +239,11 @@ class Panels:
         self._events.appendleft(text)
         self.event_log.content = "\n\n".join(self._events)
         key = self._pending.pop(str(event.get("id", "")), None)
-        if kind in ("rejected", "error"):  # QP failures go to the log only: they can come in bursts
+        if kind in (
+            "rejected",
+            "error",
+            "sim_diverged",
+        ):  # QP failures go to the log only: they come in bursts
             for client in self.server.get_clients().values():
                 client.add_notification(
                     title=f"controller: {kind}", body=text, auto_close_seconds=5.0, color="red"

@@ -4,7 +4,7 @@ Checked: the state arrives at the configured rate (every 2nd tick at 500 Hz), a 
 target and the simulated CoM follows, a weight command changes the weight reported in the state, each invalid
 command is rejected with an event while the state stays unchanged, the PROTOCOL.md example client runs, the
 probe measures, and the controller exits with 0 on SIGTERM (liveliness across a kill and a restart:
-test_bus_liveliness.py).
+test_bus_liveliness.py); and, in process, that a diverged simulation is reset to standing and announced.
 Timing is not asserted beyond generous waits (the machine is shared).
 """
 
@@ -24,6 +24,8 @@ import pytest
 import zenoh
 
 from controller.client import Controller
+from controller.loop_options import LoopContext, LoopOptions
+from controller.serve import ControllerNode, ControllerSettings
 from controller.zenoh_config import free_endpoint
 from tests.bus_harness import (
     ROOT,
@@ -263,3 +265,36 @@ def test_the_controller_listens_on_loopback_only(live: Live) -> None:
     port = int(live.endpoint.rsplit(":", 1)[1])
     assert f"0100007F:{port:04X}" in addresses, addresses  # 127.0.0.1:port (little-endian hex)
     assert all(a.startswith("0100007F:") for a in addresses), addresses
+
+
+def test_a_diverged_simulation_is_reset_to_standing_and_announced(tmp_path: Path) -> None:
+    """In process (no protocol command can blow the simulation up): a real node on a free loopback port, a
+    real client session. MuJoCo resets a blown-up state to qpos0; the node puts the robot back in the
+    standing posture and says so on ``wbc/<robot>/events``, and the state keeps coming."""
+    node = ControllerNode(
+        ControllerSettings(listen=free_endpoint(), state_rate_hz=RATE_HZ),
+        LoopOptions(nonrt="thread", spin_s=0.0),
+    )
+    with node, client(node.endpoints[0]) as session:
+        ctl = connect(session)
+        events = session.declare_subscriber(ctl.keys.events, zenoh.handlers.FifoChannel(64))
+        state = session.declare_subscriber(ctl.keys.state, zenoh.handlers.RingChannel(1))
+        standing = newest(ctl, state)
+
+        def blow_up(ctx: LoopContext) -> None:  # 10¹² rad/s, past MuJoCo's 10¹⁰ limit (BADQVEL)
+            ctx.sim.data.qvel[:] = 1e12
+
+        node.loop.commands.put(blow_up)
+        payload = wait_for(events, lambda p: json.loads(p)["kind"] == "sim_diverged", 20.0)
+        assert payload is not None, "no sim_diverged event"
+        assert "reset to the standing posture" in json.loads(payload)["message"]
+        after = newest(ctl, state)
+        for _ in range(100):  # a sample encoded after the reset (its tick is later than the event's)
+            if node.loop.context.divergences and after["tick"] > standing["tick"] + 50:
+                break
+            time.sleep(0.01)
+            after = newest(ctl, state)
+        assert len(node.loop.context.divergences) == 1
+        np.testing.assert_allclose(after["com"], standing["com"], atol=0.005)
+        events.undeclare()
+        state.undeclare()

@@ -221,3 +221,41 @@ def test_the_slack_hook_sees_every_tick_after_it_was_timed() -> None:
     with ControlLoop(options, on_tick=hook, on_slack=slack) as loop:
         loop.wait()
     assert seen == [entry for k in range(50) for entry in (("tick", k, k), ("slack", k, k + 1))]
+
+
+@pytest.mark.parametrize("reset", [True, False])
+def test_a_diverged_simulation_is_reset_to_standing_only_when_asked(reset: bool) -> None:
+    """MuJoCo resets a blown-up state to qpos0 (straight legs, the robot in the air). The live controller
+    (reset_on_divergence) puts the robot back on its feet in the standing posture and logs the sim time;
+    otherwise the loop leaves the sim where MuJoCo put it and the caller sees ``Sim.diverged_at``."""
+    ticks: list[int] = []
+    qs: list[np.ndarray] = []
+
+    def blow_up(ctx: LoopContext) -> None:  # 10¹² rad/s, past MuJoCo's 10¹⁰ limit (BADQVEL)
+        ticks.append(ctx.tick)
+        ctx.sim.data.qvel[:] = 1e12
+
+    def hook(ctx: LoopContext, info: TickInfo) -> None:
+        qs.append(info.state.q)
+
+    options = LoopOptions(nonrt="thread", paced=False, duration_s=0.3, reset_on_divergence=reset)
+    loop = ControlLoop(options, on_tick=hook)
+    standing = loop.sim.state().q
+    mj_origin = loop.sim.model.qpos0.copy()
+    with loop:
+        time.sleep(0.05)
+        loop.commands.put(blow_up)
+        finished = loop.wait()
+    assert finished and len(qs) == 300 and len(ticks) == 1
+    ctx, sim = loop.context, loop.sim
+    if reset:
+        assert len(ctx.divergences) == 1 and not sim.diverged_at  # reset: MuJoCo's record is cleared
+        assert ctx.divergences[0] == pytest.approx(ticks[0] * loop.dt, abs=2 * loop.dt)
+        # back to the standing posture within a few ticks, and still standing at the end
+        np.testing.assert_allclose(qs[ticks[0] + 1][7:], standing[7:], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(qs[-1][7:], standing[7:], atol=0.02)
+        assert abs(qs[-1][2] - standing[2]) < STAND_TOL_M
+    else:
+        assert not ctx.divergences and len(sim.diverged_at) >= 1
+        after = qs[ticks[0] + 1][7:]  # left at MuJoCo's qpos0 (one step of torque away from it)
+        assert np.linalg.norm(after - mj_origin[7:]) < 0.5 * np.linalg.norm(after - standing[7:])

@@ -7,7 +7,8 @@ Chromium and drags the CoM gizmo's z arrow up and down by 10 mm every 0.5 s for 
 - the render loop's rate [Hz] (frames over the run) and its Python time per frame;
 - drag → controller target latency: from the ``mouse.move`` call that moves the gizmo to the first state
   record (read with a separate Zenoh client) whose CoM goal has moved — an upper bound that includes the
-  browser, viser, Zenoh both ways and the controller's state publication; p50 and p90 [ms].
+  browser, viser, Zenoh both ways and the controller's state publication; p50 and p90 [ms], and its two
+  halves: until the studio's gizmo callback sends the target (browser + viser), and from there on.
 """
 
 from __future__ import annotations
@@ -56,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
             frames0, t0 = len(app.frame_ms), time.monotonic()
             frame_count0 = app.frames_total
             latencies: list[float] = []
+            to_server: list[float] = []  # mouse.move → the studio's callback sends the target [ms]
+            to_goal: list[float] = []  # that send → the state record shows the new goal [ms]
             end, sign = time.monotonic() + args.seconds, -1.0
             while time.monotonic() < end:
                 start = np.asarray(gizmo.handle.position, dtype=float)
@@ -69,7 +72,13 @@ def main(argv: list[str] | None = None) -> int:
                 page.mouse.move(box["x"] + b[0], box["y"] + b[1])
                 while time.monotonic() - sent < 2.0:
                     if abs(float(latest()["task.com.goal"][2]) - goal0) > 1e-3:
-                        latencies.append(1e3 * (time.monotonic() - sent))
+                        got = time.monotonic()
+                        latencies.append(1e3 * (got - sent))
+                        log = app.built.gizmos.drag_log
+                        reached = [t for t, task, _ in log if task == "com" and t >= sent]
+                        if reached:  # the studio's gizmo callback sent the target (same clock)
+                            to_server.append(1e3 * (reached[0] - sent))
+                            to_goal.append(1e3 * (got - reached[0]))
                         break
                 page.mouse.up()
                 sign = -sign
@@ -91,6 +100,12 @@ def main(argv: list[str] | None = None) -> int:
             f"drag -> controller target: {len(latencies)} drags registered, "
             f"p50 {np.percentile(lat, 50):.1f} ms, p90 {np.percentile(lat, 90):.1f} ms"
         )
+        if to_server:
+            print(
+                f"  of which browser + viser (mouse.move -> the studio sends the target) p50 "
+                f"{np.percentile(to_server, 50):.1f} ms, Zenoh + controller + state back p50 "
+                f"{np.percentile(to_goal, 50):.1f} ms"
+            )
     return 0
 
 

@@ -1,10 +1,12 @@
 """The RT thread at 1 kHz and its non-RT side (paper Fig. 1–2): :class:`ControlLoop`.
 
-RT thread, every tick: drain commands → read the sim state → post it to the non-RT side → take the
-newest snapshot fetched at the end of the previous tick (never waits) → targets →
-``WholeBodyController.step`` → apply Γ → ``Sim.step`` → hook → record timing → fetch the next snapshot in
-the slack → slack hook. The non-RT side (``nonrt.py``, ``nonrt_process.py``: a worker process by default,
-or a thread) loops on the newest state and publishes snapshots. Modes: paced at wall-clock 1 kHz with re-sync
+RT thread, every tick: drain commands → the sim state (read and posted to the non-RT side at the end of
+the previous tick; read and posted again if a command ran) → take the newest snapshot fetched at the end of
+the previous tick (never waits) → targets → ``WholeBodyController.step`` → apply Γ → ``Sim.step`` → read
+the next state and post it, so that the worker computes its snapshot in this tick's slack → hook → record
+timing → fetch the next snapshot in the slack → slack hook. The non-RT side (``nonrt.py``,
+``nonrt_process.py``: a worker process by default, or a thread) loops on the newest state and publishes
+snapshots. Modes: paced at wall-clock 1 kHz with re-sync
 (``paced=True``, the interactive controller) or as fast as possible (``paced=False``); ``loop.run_async`` is
 the async twin of the lock-step ``headless.run``. Extension points (commands, per-tick hook) and the
 measured defaults: ``loop_options.py``.
@@ -191,7 +193,8 @@ class ControlLoop:
         max_age, every = o.adopt_max_age, o.adopt_every
         adopted_at = -every
         snap = previous = pending = first
-        prefetch, reset_on_divergence = o.prefetch, o.reset_on_divergence
+        prefetch, reset_on_divergence, post_next = o.prefetch, o.reset_on_divergence, o.post_next_state
+        following = None  # the state after the last step, posted at the end of that tick (post_next_state)
         tick, late_total, qp_failures = 0, 0, 0
         origin = clock()
         if pacer is not None:
@@ -204,8 +207,12 @@ class ControlLoop:
                 start = clock()
                 if not commands.empty():
                     self._drain()
-                state = sim.state()
-                nonrt.post_state(tick, state.q, ctl.method_index)
+                    following = None  # a command may have moved the sim (reset)
+                if following is None:
+                    state = sim.state()
+                    nonrt.post_state(tick, state.q, ctl.method_index)
+                else:
+                    state = following  # posted at the end of the previous tick
                 if (tick - adopted_at >= every and start - due <= adopt_ns) or tick - snap.tick >= max_age:
                     snap = pending if prefetch else nonrt.latest()
                     if snap is not previous:
@@ -218,6 +225,9 @@ class ControlLoop:
                     if sim.diverged_at and reset_on_divergence:  # MuJoCo put the robot at qpos0
                         ctx.divergences.append(sim.diverged_at[-1])
                         stand(ctx)
+                if post_next:  # the worker computes the next state's snapshot in this tick's slack
+                    following = sim.state()
+                    nonrt.post_state(tick + 1, following.q, ctl.method_index)
                 nonrt_ms = snap.compute_ns * 1e-6 if snap is not previous else math.nan
                 previous = snap
                 info = None

@@ -4,8 +4,8 @@ The public face of the loop: :class:`~controller.control_loop.ControlLoop` (star
 hook, status), its options (``loop_options.py``), and :func:`run_async`, the async twin of the lock-step
 ``headless.run`` (same recorded arrays and summary, with the real threads).
 
-RT thread, every tick: drain commands → read the sim state → post it to the non-RT side → take the
-newest snapshot (never waits) → targets → ``WholeBodyController.step`` → apply Γ → ``Sim.step`` → hook →
+RT thread, every tick: drain commands → the sim state → take the newest snapshot (never waits) → targets →
+``WholeBodyController.step`` → apply Γ → ``Sim.step`` → post the next state to the non-RT side → hook →
 record timing. The non-RT side (a worker process by default, or a thread: ``nonrt*.py``) loops on the newest
 state and publishes snapshots.
 """

@@ -81,6 +81,10 @@ class LoopOptions:
         adopt_max_age: ... unless the snapshot in use is this old [ticks]: then take the newest anyway.
         status_every: Ticks per status window (the status line, rate and percentiles) [ticks].
         ring_ticks: Ticks of timing kept in the ring buffer [ticks].
+        post_next_state: Post the state for tick k + 1 to the non-RT side at the end of tick k (right after
+            the sim step) instead of at the start of tick k + 1: the worker then computes its snapshot
+            while the RT thread waits for its next due time, not while it computes its tick (sharing a
+            core's caches and execution units with it), and the snapshot is a tick younger.
         reset_on_divergence: When MuJoCo finds the simulated state diverged (it then resets its data to
             qpos0, a posture nobody asked for: ``Sim.step``), reset the robot to the standing posture as the
             reset command does and log the sim time in :attr:`LoopContext.divergences` (the live controller).
@@ -107,6 +111,7 @@ class LoopOptions:
     status_every: int = 1000
     ring_ticks: int = 1 << 17
     reset_on_divergence: bool = False
+    post_next_state: bool = True
 
     def validate(self) -> None:
         """Raise :class:`LoopError` naming the first invalid option and what is allowed."""

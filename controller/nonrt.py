@@ -72,18 +72,19 @@ class NonRtThread:
             self.nice_note = renice(self._thread.native_id, self._nice)
 
     def _run(self) -> None:
-        last = -1
+        last: object = None
         try:
             while not self._stop.is_set():
-                tick, q = self._state.read()
-                if tick == last:
-                    time.sleep(IDLE_POLL_S)
+                posted = self._state.read()
+                if posted is last:  # every post is a new tuple: a state re-posted for the same tick (after
+                    time.sleep(IDLE_POLL_S)  # a command moved the sim) is computed again
                     continue
+                tick, q = posted
                 snap = self._compute(q, tick)
                 if self._delay_s > 0 and self._stop.wait(self._delay_s):
                     return
                 self._snapshot.publish(snap)
-                last = tick
+                last = posted
         except Exception:
             self._failure.publish(traceback.format_exc())
 

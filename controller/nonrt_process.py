@@ -108,16 +108,17 @@ def worker_main(
         channel = SnapshotChannel(snapshots, codec)
         channel.publish(first)
         control.flags[_READY] = 1
-        last, idle = int(latest[0]), 0
+        done, idle = latest.copy(), 0  # the posted [tick, method, q] of the last snapshot
         while not control.flags[_STOP]:
-            if state.read(latest) is None or int(latest[0]) == last:
+            # a new tick, or the same tick re-posted with another q or method (a command moved the sim)
+            if state.read(latest) is None or np.array_equal(latest, done):
                 idle += 1
                 if idle % 2000 == 0 and os.getppid() != parent:
                     return  # orphaned: the RT process is gone
                 time.sleep(IDLE_POLL_S)
                 continue
-            last = int(latest[0])
-            snap = ctl.snapshot(latest[2:].copy(), last, METHODS[int(latest[1])])
+            done[:] = latest
+            snap = ctl.snapshot(latest[2:].copy(), int(latest[0]), METHODS[int(latest[1])])
             if delay_s > 0:
                 _pause(control, delay_s)
             channel.publish(snap)

@@ -15,6 +15,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -259,3 +260,44 @@ def test_a_diverged_simulation_is_reset_to_standing_only_when_asked(reset: bool)
         assert not ctx.divergences and len(sim.diverged_at) >= 1
         after = qs[ticks[0] + 1][7:]  # left at MuJoCo's qpos0 (one step of torque away from it)
         assert np.linalg.norm(after - mj_origin[7:]) < 0.5 * np.linalg.norm(after - standing[7:])
+
+
+@pytest.mark.parametrize("post_next", [True, False])
+def test_each_snapshot_is_computed_from_the_state_its_tick_controlled(post_next: bool) -> None:
+    """Whether the state of tick k + 1 is posted at the end of tick k (after the sim step, default) or at the
+    start of tick k + 1, the snapshot tagged k + 1 is computed from exactly the state tick k + 1 controlled.
+    One exception, with early posting: a reset command drained at the start of tick r moves the sim after
+    the state of r was posted; tick r re-posts what it controls, but the worker may already have computed
+    the posted one (and a newer state can supersede the re-post), so only r is exempt."""
+    seen: dict[int, np.ndarray] = {}
+    computed: list[tuple[int, np.ndarray]] = []
+
+    def hook(ctx: LoopContext, info: TickInfo) -> None:
+        seen[info.tick] = info.state.q.copy()
+
+    resets: list[int] = []
+
+    def reset(ctx: LoopContext) -> None:
+        resets.append(ctx.tick)
+        ctx.sim.reset()
+
+    options = LoopOptions(nonrt="thread", paced=False, duration_s=0.4, post_next_state=post_next)
+    loop = ControlLoop(options, on_tick=hook)
+    ctl = loop.assembly.controller
+    original = ctl.snapshot
+
+    def snapshot(q: np.ndarray, tick: int = 0, method: str | None = None) -> Any:
+        computed.append((tick, q.copy()))
+        return original(q, tick, method)
+
+    ctl.snapshot = snapshot  # type: ignore[method-assign]  # the non-RT thread calls this one
+    with loop:
+        time.sleep(0.1)
+        loop.commands.put(reset)
+        assert loop.wait()
+    newest = {tick: q for tick, q in computed if 0 < tick < 400}  # the last one computed for each tick
+    assert len(newest) > 20 and len(resets) == 1
+    if post_next:
+        newest.pop(resets[0], None)
+    for tick, q in newest.items():
+        np.testing.assert_array_equal(q, seen[tick], err_msg=f"tick {tick} (reset at {resets[0]})")

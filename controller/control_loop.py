@@ -190,7 +190,8 @@ class ControlLoop:
         pacer = Pacer(period, round(o.resync_s * 1e9), round(o.spin_s * 1e9)) if o.paced else None
         clock, stop, commands = time.perf_counter_ns, self._stop, self.commands
         adopt_ns = math.inf if o.adopt_lateness_s is None else o.adopt_lateness_s * 1e9
-        max_age, every = o.adopt_max_age, o.adopt_every
+        max_age = o.adopt_max_age
+        every = o.adopt_every if o.adopt_every is not None else (2 if o.paced else 1)
         adopted_at = -every
         snap = previous = pending = first
         prefetch, reset_on_divergence, post_next = o.prefetch, o.reset_on_divergence, o.post_next_state

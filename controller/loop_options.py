@@ -76,8 +76,10 @@ class LoopOptions:
         prefetch: Poll (and, for the process route, decode ~20–80 µs) the newest snapshot at the end of
             each tick, in its slack, rather than at the start of the next one.
         adopt_every: ... and at most every this many ticks [ticks]: each adoption costs the RT tick the QP's
-            full matrix update, so adopting every 2nd or 3rd tick halves or thirds the expensive ticks for one
-            or two ticks of snapshot age.
+            full matrix update (~0.08 ms), so adopting every 2nd or 3rd tick halves or thirds the expensive
+            ticks for one or two ticks of snapshot age. None: 2 when paced (late ticks 2.0 → 0.56 %, age p99
+            5 → 4, docs/performance.md), 1 unpaced (ticks then come faster than snapshots, and the age in
+            ticks grows with the speed: with 2, one of two 20 s runs of paper-1 lifted a foot).
         adopt_max_age: ... unless the snapshot in use is this old [ticks]: then take the newest anyway.
         status_every: Ticks per status window (the status line, rate and percentiles) [ticks].
         ring_ticks: Ticks of timing kept in the ring buffer [ticks].
@@ -106,7 +108,7 @@ class LoopOptions:
     nonrt_nice: int = 0
     adopt_lateness_s: float | None = 2e-4
     prefetch: bool = True
-    adopt_every: int = 1
+    adopt_every: int | None = None
     adopt_max_age: int = 10
     status_every: int = 1000
     ring_ticks: int = 1 << 17
@@ -133,8 +135,8 @@ class LoopOptions:
             raise LoopError(f"rt_nice must be −20…0, got {self.rt_nice}")
         if self.adopt_lateness_s is not None and not self.adopt_lateness_s >= 0:
             raise LoopError(f"adopt_lateness_s must be ≥ 0 s or None, got {self.adopt_lateness_s}")
-        if self.adopt_every < 1:
-            raise LoopError(f"adopt_every must be ≥ 1 tick, got {self.adopt_every}")
+        if self.adopt_every is not None and self.adopt_every < 1:
+            raise LoopError(f"adopt_every must be ≥ 1 tick or None, got {self.adopt_every}")
         if self.adopt_max_age < 1:
             raise LoopError(f"adopt_max_age must be ≥ 1 tick, got {self.adopt_max_age}")
         if not -20 <= self.nonrt_nice <= 19:

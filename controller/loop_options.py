@@ -71,8 +71,8 @@ class LoopOptions:
             core it shares with the non-RT side; < 0 (needs CAP_SYS_NICE) lets the non-RT side win against
             other programs.
         adopt_lateness_s: Take a newer snapshot only on ticks that start at most this late [s]: a new
-            snapshot costs the QP a full matrix update (~0.2 ms here), so a tick that is already behind
-            keeps the current one and catches up. None: always take the newest.
+            snapshot costs the QP a full matrix update (~0.08 ms in the paced loop), so a tick that is
+            already behind keeps the current one and catches up. None: always take the newest.
         prefetch: Poll (and, for the process route, decode ~20–80 µs) the newest snapshot at the end of
             each tick, in its slack, rather than at the start of the next one.
         adopt_every: ... and at most every this many ticks [ticks]: each adoption costs the RT tick the QP's

@@ -1,29 +1,80 @@
 """``python -m server.measure [--seconds S]``: the studio's figures with one browser connected.
 
 Spawns a controller on a free loopback port, serves the studio in this process, opens it in headless
-Chromium and drags the CoM gizmo's z arrow up and down by 10 mm every 0.5 s for S seconds. Prints:
+Chromium and drags the CoM gizmo's z arrow up and down by 10 mm (in five pointer moves 20 ms apart, as a hand
+drags) every ~0.5 s for S seconds. Prints:
 
 - the controller's late-tick fraction over the run (from its state records: Δlate_ticks / Δtick);
 - the render loop's rate [Hz] (frames over the run) and its Python time per frame;
-- drag → controller target latency: from the ``mouse.move`` call that moves the gizmo to the first state
-  record (read with a separate Zenoh client) whose CoM goal has moved — an upper bound that includes the
-  browser, viser, Zenoh both ways and the controller's state publication; p50 and p90 [ms], and its two
-  halves: until the studio's gizmo callback sends the target (browser + viser), and from there on.
+- drag → controller target latency: from the first pointer move of a drag to the arrival of the first state
+  record (read by a separate Zenoh client, timestamped by a thread that drains it) whose CoM goal has moved
+  by more than 1 mm — an upper bound that includes the browser, viser, Zenoh both ways and the controller's
+  state publication; p50 and p90 [ms], and its two halves: until the studio's gizmo callback sends the
+  target (browser + viser), and from there on. Drags whose goal did not move within 2 s of the last pointer
+move are counted apart.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
+from collections import deque
+from typing import Any
 
 import numpy as np
 import zenoh
 
-from server.app import local_studio
+from server.app import StudioApp, local_studio
 from server.bridge import client_config
 from server.browser import SCENE_CANVAS, SMALL_VIEWPORT, chromium, open_live_page, project
 from server.gizmos import GIZMO_SCALE_M
+
+HOVER_S = 0.15  # [s] between pointer move, press and drag: a few frames of the page, even when starved
+DRAG_STEPS = 5  # pointer moves per 10 mm drag, 20 ms apart (the first already moves the goal by 2 mm)
+DRAG_M = 0.01  # [m] each drag, alternately down and up (inside the CoM workspace: −0.05 … +0.01 m in z)
+WAIT_S = 2.0  # [s] a drag whose goal has not moved this long after its last pointer move is missed
+
+
+class StateWatch:
+    """Drains the state subscriber on its own thread: (arrival time.monotonic(), CoM goal z) per record."""
+
+    def __init__(self, states: Any, dtype: np.dtype) -> None:
+        self._states = states
+        self._dtype = dtype
+        self.goals: deque[tuple[float, float]] = deque(maxlen=20_000)
+        self.newest: np.void | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="measure-states", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            sample = self._states.try_recv()
+            if sample is None:
+                time.sleep(0.0005)
+                continue
+            record = np.frombuffer(sample.payload.to_bytes(), dtype=self._dtype)[0]
+            self.newest = record
+            self.goals.append((time.monotonic(), float(record["task.com.goal"][2])))
+
+    def latest(self) -> np.void:
+        """The newest record (waits for the first)."""
+        while self.newest is None:
+            time.sleep(0.001)
+        return self.newest
+
+    def moved_after(self, since: float, goal0: float) -> float | None:
+        """Arrival time of the first record after ``since`` whose goal z is > 1 mm from ``goal0``."""
+        for t, z in list(self.goals):
+            if t >= since and abs(z - goal0) > 1e-3:
+                return t
+        return None
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,79 +85,103 @@ def main(argv: list[str] | None = None) -> int:
         states = session.declare_subscriber("wbc/comanplus/state", zenoh.handlers.RingChannel(64))
         while app.built is None or app.link != "alive":
             time.sleep(0.1)
-        dtype = app.built.config.dtype
-
-        def latest() -> np.void:
-            last = None
-            while last is None:
-                while (sample := states.try_recv()) is not None:
-                    last = sample
-                time.sleep(0.001)
-            return np.frombuffer(last.payload.to_bytes(), dtype=dtype)[0]
-
-        with chromium(SMALL_VIEWPORT) as context:
-            page = open_live_page(context, app.url)
-            gizmo = next(g for g in app.built.gizmos.gizmos if g.group.key == "com")
-            camera = list(app.server.get_clients().values())[-1].camera  # type: ignore[union-attr]
-            origin = np.asarray(gizmo.handle.position, dtype=float)
-            camera.position = origin + np.array([1.0, -0.6, 0.15])
-            camera.look_at = origin
-            time.sleep(2.0)
-            box = page.locator(SCENE_CANVAS).bounding_box()
-            first = latest()
-            frames0, t0 = len(app.frame_ms), time.monotonic()
-            frame_count0 = app.frames_total
-            latencies: list[float] = []
-            to_server: list[float] = []  # mouse.move → the studio's callback sends the target [ms]
-            to_goal: list[float] = []  # that send → the state record shows the new goal [ms]
-            end, sign = time.monotonic() + args.seconds, -1.0
-            while time.monotonic() < end:
-                start = np.asarray(gizmo.handle.position, dtype=float)
-                grab = start + np.array([0.0, 0.0, 0.6 * GIZMO_SCALE_M])
-                a = project(camera, grab)
-                b = project(camera, grab + np.array([0.0, 0.0, sign * 0.01]))
-                goal0 = float(latest()["task.com.goal"][2])
-                page.mouse.move(box["x"] + a[0], box["y"] + a[1])
-                page.mouse.down()
-                sent = time.monotonic()
-                page.mouse.move(box["x"] + b[0], box["y"] + b[1])
-                while time.monotonic() - sent < 2.0:
-                    if abs(float(latest()["task.com.goal"][2]) - goal0) > 1e-3:
-                        got = time.monotonic()
-                        latencies.append(1e3 * (got - sent))
-                        log = app.built.gizmos.drag_log
-                        reached = [t for t, task, _ in log if task == "com" and t >= sent]
-                        if reached:  # the studio's gizmo callback sent the target (same clock)
-                            to_server.append(1e3 * (reached[0] - sent))
-                            to_goal.append(1e3 * (got - reached[0]))
-                        break
-                page.mouse.up()
-                sign = -sign
-                time.sleep(0.5)
-            last = latest()
-            elapsed = time.monotonic() - t0
-            frames = app.frames_total - frame_count0
-        ticks = int(last["tick"]) - int(first["tick"])
-        late = int(last["late_ticks"]) - int(first["late_ticks"])
-        frame_ms = sorted(list(app.frame_ms)[-(len(app.frame_ms) - frames0) :] or [float("nan")])
-        lat = np.asarray(latencies) if latencies else np.full(1, np.nan)
-        print(f"run {elapsed:.1f} s with one browser (headless chromium, SwiftShader), machine shared")
-        print(f"controller late ticks: {late} of {ticks} ({100.0 * late / max(ticks, 1):.2f} %)")
-        print(
-            f"render loop: {frames / elapsed:.1f} Hz, Python time per frame p50 "
-            f"{frame_ms[len(frame_ms) // 2]:.1f} ms"
-        )
-        print(
-            f"drag -> controller target: {len(latencies)} drags registered, "
-            f"p50 {np.percentile(lat, 50):.1f} ms, p90 {np.percentile(lat, 90):.1f} ms"
-        )
-        if to_server:
-            print(
-                f"  of which browser + viser (mouse.move -> the studio sends the target) p50 "
-                f"{np.percentile(to_server, 50):.1f} ms, Zenoh + controller + state back p50 "
-                f"{np.percentile(to_goal, 50):.1f} ms"
-            )
+        watch = StateWatch(states, app.built.config.dtype)
+        try:
+            with chromium(SMALL_VIEWPORT) as context:
+                page = open_live_page(context, app.url)
+                result = _drag_run(app, page, watch, args.seconds)
+        finally:
+            watch.stop()
+    _report(*result)
     return 0
+
+
+def _drag_run(app: StudioApp, page: Any, watch: StateWatch, seconds: float) -> tuple[Any, ...]:
+    built = app.built
+    assert built is not None and app.server is not None
+    gizmo = next(g for g in built.gizmos.gizmos if g.group.key == "com")
+    camera = list(app.server.get_clients().values())[-1].camera
+    origin = np.asarray(gizmo.handle.position, dtype=float)
+    camera.position = origin + np.array([1.0, -0.6, 0.15])
+    camera.look_at = origin
+    time.sleep(2.0)
+    box = page.locator(SCENE_CANVAS).bounding_box()
+    scale = camera.image_width / box["width"]  # the client's render size [px] per CSS pixel
+    mouse = page.mouse
+    first = watch.latest()
+    frames0, t0 = len(app.frame_ms), time.monotonic()
+    frame_count0 = app.frames_total
+    latencies: list[float] = []
+    to_server: list[float] = []  # first pointer move → the studio's callback sends the target [ms]
+    to_goal: list[float] = []  # that send → the state record shows the new goal [ms]
+    missed = 0
+    end, sign = time.monotonic() + seconds, -1.0
+    while time.monotonic() < end:
+        start = np.asarray(gizmo.handle.position, dtype=float)
+        grab = start + np.array([0.0, 0.0, 0.6 * GIZMO_SCALE_M])
+        a = project(camera, grab) / scale
+        b = project(camera, grab + np.array([0.0, 0.0, sign * DRAG_M])) / scale
+        goal0 = float(watch.latest()["task.com.goal"][2])
+        mouse.move(box["x"] + a[0], box["y"] + a[1])
+        time.sleep(HOVER_S)  # the gizmo picks the axis under the pointer on a frame after the move
+        mouse.down()
+        time.sleep(HOVER_S)
+        sent = time.monotonic()
+        for s in np.linspace(0.0, 1.0, DRAG_STEPS + 1)[1:]:
+            p = a + s * (b - a)
+            mouse.move(box["x"] + p[0], box["y"] + p[1])
+            time.sleep(0.02)
+        moved = time.monotonic()  # a starved page takes its time over the moves: wait from their end
+        got = None
+        while got is None and time.monotonic() - moved < WAIT_S:
+            got = watch.moved_after(sent, goal0)
+            time.sleep(0.005)
+        if got is None:
+            missed += 1
+        else:
+            latencies.append(1e3 * (got - sent))
+            reached = [t for t, task, _ in built.gizmos.drag_log if task == "com" and t >= sent]
+            if reached:  # the studio's gizmo callback sent the target (same clock)
+                to_server.append(1e3 * (reached[0] - sent))
+                to_goal.append(1e3 * (got - reached[0]))
+        mouse.up()
+        sign = -sign
+        time.sleep(0.5)
+    last = watch.latest()
+    elapsed = time.monotonic() - t0
+    frames = app.frames_total - frame_count0
+    frame_ms = list(app.frame_ms)[-(len(app.frame_ms) - frames0) :]
+    return first, last, elapsed, frames, frame_ms, latencies, to_server, to_goal, missed
+
+
+def _report(
+    first: np.void,
+    last: np.void,
+    elapsed: float,
+    frames: int,
+    frame_ms: list[float],
+    latencies: list[float],
+    to_server: list[float],
+    to_goal: list[float],
+    missed: int,
+) -> None:
+    ticks = int(last["tick"]) - int(first["tick"])
+    late = int(last["late_ticks"]) - int(first["late_ticks"])
+    per_frame = float(np.median(frame_ms)) if frame_ms else float("nan")
+    lat = np.asarray(latencies) if latencies else np.full(1, np.nan)
+    print(f"run {elapsed:.1f} s with one browser (headless chromium, SwiftShader), machine shared")
+    print(f"controller late ticks: {late} of {ticks} ({100.0 * late / max(ticks, 1):.2f} %)")
+    print(f"render loop: {frames / elapsed:.1f} Hz, Python time per frame p50 {per_frame:.1f} ms")
+    print(
+        f"drag -> controller target: {len(latencies)} drags registered ({missed} missed), "
+        f"p50 {np.percentile(lat, 50):.1f} ms, p90 {np.percentile(lat, 90):.1f} ms"
+    )
+    if to_server:
+        print(
+            f"  of which browser + viser (first pointer move -> the studio sends the target) p50 "
+            f"{np.percentile(to_server, 50):.1f} ms, Zenoh + controller + state back p50 "
+            f"{np.percentile(to_goal, 50):.1f} ms"
+        )
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ import numpy as np
 
 from controller.assembly import Assembly
 from controller.errors import WbcError
-from controller.headless import FALL_DROP_M
+from controller.headless import has_fallen
 from controller.model import RobotModel
 from controller.sim import Sim
 
@@ -106,6 +106,6 @@ def shadow(
         sim.apply(command.torque)
         sim.step()
         com = driver.controller.kin_rt.com()
-        if not np.isfinite(com).all() or com[2] < com0 - FALL_DROP_M:
+        if has_fallen(com, com0, sim):
             raise WbcError(f"the benchmark's driver {driver.spec.name!r} fell at t = {state.t:.3f} s")
     return out, sim.state().q

@@ -49,7 +49,7 @@ from controller.scenario import (
     weight_file_names,
 )
 from controller.state_record import QP_STATUSES, StateLayout, value_width
-from controller.tasks import TaskTarget
+from controller.tasks import COM_KINDS, TaskTarget
 
 #: Half-width of the default workspace box around a task's initial position, by task kind [m].
 #: The default CoM box around the initial CoM, below and above it per axis (x, y, z) [m]. Measured on scenario
@@ -58,7 +58,6 @@ from controller.tasks import TaskTarget
 #: the palm held) topple the robot. Scenario files open it with a task's ``workspace``.
 COM_REACH_BELOW_M = np.array([0.05, 0.05, 0.05])
 COM_REACH_ABOVE_M = np.array([0.05, 0.05, 0.01])
-_COM_KINDS = ("com", "com_orientation")
 DEFAULT_FRAME_REACH_M = 0.30  # [m] for frame positions (hands, feet, pose tasks)
 #: What a CoM target keeps from the edge of the feet's CoP box beyond the glide's own CoP shift [m].
 COM_SUPPORT_SLACK_M = 0.005
@@ -105,7 +104,7 @@ def workspaces(
             boxes.append(spec.workspace)
         else:
             centre = np.asarray(target.values[part], dtype=float)
-            if task.kind in _COM_KINDS:
+            if task.kind in COM_KINDS:
                 lower, upper = centre - COM_REACH_BELOW_M, centre + COM_REACH_ABOVE_M
                 support = _support_xy(asm, float(centre[2]))
                 if support is not None:

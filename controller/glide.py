@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from controller.tasks import Task, TaskTarget
+from controller.tasks import COM_KINDS, Task, TaskTarget
 
 Array = NDArray[np.float64]
 
@@ -40,7 +40,6 @@ MAX_COM_ACCEL_M_S2 = 0.1  # [m/s²] the same for the CoM rows of com and com_ori
 COP_SHIFT_FACTOR = 2.0
 MAX_ANGULAR_ACCEL_RAD_S2 = 2.0  # [rad/s²] peak angular acceleration of a rest-to-rest orientation glide
 _PEAK = 1.875  # peak of ds/dτ of the rest-to-rest quintic 10τ³ − 15τ⁴ + 6τ⁵
-_COM_KINDS = ("com", "com_orientation")
 _PEAK_ACCEL = 10.0 / math.sqrt(3.0)  # peak of |d²s/dτ²| of the same quintic
 
 
@@ -121,7 +120,7 @@ def start_glide(task: Task, current: TaskTarget, goal: Sequence[Array | None], t
         else:
             delta = end - value  # [m] or [rad]
             speed = MAX_SPEED_M_S
-            com = part is task.parts[0] and task.kind in _COM_KINDS
+            com = part is task.parts[0] and task.kind in COM_KINDS
             accel = MAX_COM_ACCEL_M_S2 if com else MAX_ACCEL_M_S2
         distance = float(np.linalg.norm(delta))
         duration = max(duration, _PEAK * distance / speed, math.sqrt(_PEAK_ACCEL * distance / accel))

@@ -26,9 +26,16 @@ from controller.lockstep import LockstepSnapshots
 from controller.recorder import Recorder
 from controller.sim import Sim
 from controller.source import AssemblySource
+from controller.tasks import com_task_index
 
 #: A fall: the CoM dropped by more than this from its initial height [m].
 FALL_DROP_M = 0.15
+
+
+def has_fallen(com: np.ndarray, com0: float, sim: Sim) -> bool:
+    """The robot fell (its CoM (3,) [m] dropped :data:`FALL_DROP_M` below ``com0`` or is not finite), or
+    MuJoCo reset a diverged state to qpos0 (``Sim.step``): nothing recorded after that counts."""
+    return not np.isfinite(com).all() or com[2] < com0 - FALL_DROP_M or bool(sim.diverged_at)
 
 
 @dataclass(frozen=True)
@@ -74,7 +81,7 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     state = sim.state()
     asm.targets.hold(ctl.hold_targets(state.q, state.v))
     com0 = ctl.kin_rt.com()[2]
-    com_index = next((i for i, t in enumerate(asm.tasks) if t.kind in ("com", "com_orientation")), None)
+    com_index = com_task_index(asm.tasks)
     fell = False
     worker = None
     if pipelined and options.snapshot_worker:
@@ -119,13 +126,12 @@ def _loop(
         out = ctl.step(state.q, state.v, targets, snap)
         sim.apply(out.torque)
         sim.step()
-        wrenches = sim.contact_wrenches(frames)
-        meas = np.concatenate([wrenches[f] for f in frames]) if frames else np.zeros(0)
+        meas = sim.stacked_wrenches(frames)
         com = ctl.kin_rt.com()  # at the state this tick controlled, like the task errors
         com_target = targets[com_index].values[0] if com_index is not None else None
         rec.record(state.t, out, meas, com, com_target, nonrt_ms, tick - snap.tick)
-        if not np.isfinite(com).all() or com[2] < com0 - FALL_DROP_M or sim.diverged_at:
-            return True  # fallen, or MuJoCo reset a diverged state to qpos0 (Sim.step): nothing after counts
+        if has_fallen(com, com0, sim):
+            return True
         now = time.perf_counter()
         if progress is not None and now - last_report > 0.5:
             progress(state.t, duration)

@@ -16,11 +16,9 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from controller.control_loop import ControlLoop
 from controller.errors import WbcError
-from controller.headless import FALL_DROP_M, RunOptions, RunResult, make_summary
+from controller.headless import RunOptions, RunResult, has_fallen, make_summary
 from controller.loop_options import (
     NONRT_KINDS,
     Command,
@@ -33,6 +31,7 @@ from controller.loop_options import (
 from controller.recorder import Recorder
 from controller.scenario import load_scenario
 from controller.source import AssemblySource
+from controller.tasks import com_task_index
 from controller.timing import LoopStatus
 
 __all__ = [
@@ -57,22 +56,20 @@ class _Recording:
         asm = loop.assembly
         self.frames = [c.frame for c in asm.contacts]
         self.recorder = Recorder(n, asm.tasks, asm.robot.k, 6 * len(asm.contacts))
-        kinds = [t.kind for t in asm.tasks]
-        self.com_index = next((i for i, k in enumerate(kinds) if k in ("com", "com_orientation")), None)
+        self.com_index = com_task_index(asm.tasks)
         self.com0: float | None = None  # [m] CoM height at the first tick
         self.fell = False
 
     def __call__(self, ctx: LoopContext, info: TickInfo) -> None:
         sim, frames = ctx.sim, self.frames
-        wrenches = sim.contact_wrenches(frames)
-        measured = np.concatenate([wrenches[f] for f in frames]) if frames else np.zeros(0)
+        measured = sim.stacked_wrenches(frames)
         com = ctx.controller.kin_rt.com()  # at the state this tick controlled (as headless.run records it)
         if self.com0 is None:
             self.com0 = float(com[2])
         target = info.targets[self.com_index].values[0] if self.com_index is not None else None
         self.recorder.record(info.state.t, info.output, measured, com, target, info.nonrt_ms, info.age_ticks)
-        if not np.isfinite(com).all() or com[2] < self.com0 - FALL_DROP_M or sim.diverged_at:
-            self.fell = True  # fallen, or MuJoCo reset a diverged state to qpos0: the run means nothing after
+        if has_fallen(com, self.com0, sim):
+            self.fell = True
             ctx.request_stop()
 
 

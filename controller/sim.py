@@ -138,7 +138,13 @@ class Sim:
         return self._com_data.subtree_com[self._root_body].copy()
 
     def contact_wrenches(self, frames: Sequence[str]) -> dict[str, np.ndarray]:
-        """Measured wrench (6,) = (f [N], m [N·m]) the robot applies on the environment at each contact site.
+        """:meth:`stacked_wrenches` per frame name: frame → its wrench (6,)."""
+        stacked = self.stacked_wrenches(frames)
+        return {name: stacked[6 * i : 6 * i + 6] for i, name in enumerate(frames)}
+
+    def stacked_wrenches(self, frames: Sequence[str]) -> np.ndarray:
+        """Measured wrenches (6 per frame,) = (f [N], m [N·m]) the robot applies on the environment at each
+        contact site, stacked in the order of ``frames``.
 
         The external (contact) force MuJoCo's constraint solver put on the site's body — every contact of
         its geoms — from ``cfrc_ext`` (``mj_rnePostConstraint``: one C call, ~2 µs, where summing
@@ -170,7 +176,7 @@ class Sim:
         on_body[:, 1] = ext[:, 0] + _cross(data.subtree_com[roots] - data.site_xpos[sites], force)
         in_site = on_body @ data.site_xmat[sites].reshape(-1, 3, 3)  # (s, 2, 3): Rᵀ f, Rᵀ m
         in_site *= -1.0  # the environment pushes the body; we report the robot pushing the environment
-        return {name: in_site[i].reshape(6) for i, name in enumerate(frames)}
+        return in_site.reshape(-1)
 
 
 #: MuJoCo's warnings for a diverged state: NaN, Inf or huge qpos, qvel, qacc.

@@ -250,9 +250,7 @@ class StateEncoder:
             both, n6 = self._both, out.contact_wrench.size
             both[:n6] = out.contact_wrench
             if not 0.0 <= state.t - self._meas_t < MEAS_PERIOD_S:  # ~25–50 µs: at most 100 times a second
-                measured = ctx.sim.contact_wrenches(self._frames)
-                for j, name in enumerate(self._frames):
-                    both[n6 + 6 * j : n6 + 6 * j + 6] = measured[name]
+                both[n6:] = ctx.sim.stacked_wrenches(self._frames)
                 self._meas_t = sc[6] = state.t
             xy = self._xy
             xy[:, 0], xy[:, 1] = cop(both.reshape(-1, 6))  # the predicted contacts, then the measured ones

@@ -29,7 +29,7 @@ from controller.errors import WbcError
 from controller.kinematics import Kinematics
 from controller.linalg import Decomposition
 from controller.qp import TaskOrientedQp
-from controller.tasks import Task, TaskStack, TaskTarget
+from controller.tasks import COM_KINDS, Task, TaskStack, TaskTarget
 
 Array = NDArray[np.float64]
 
@@ -134,7 +134,7 @@ class WholeBodyController:
         if gain <= 0.0:
             return ()
         for task, rows in zip(self.tasks, self.stack.slices, strict=True):
-            if task.kind in ("com", "com_orientation") and task.amend:
+            if task.kind in COM_KINDS and task.amend:
                 selected = [rows.start + i for i, r in enumerate(task.rows) if r in (0, 1)]
                 if len(selected) == 2:
                     return tuple(selected)

@@ -5,14 +5,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 from controller.errors import ModelError
 from controller.tasks.parts import ComPart, FrameOrientationPart, FramePositionPart, Part, PosturePart
 from controller.tasks.stack import TaskStack
-from controller.tasks.task import Task, TaskTarget
+from controller.tasks.task import COM_KINDS, Task, TaskTarget
 
-__all__ = ["Task", "TaskStack", "TaskTarget", "build_task"]
+__all__ = ["COM_KINDS", "Task", "TaskStack", "TaskTarget", "build_task", "com_task_index"]
 
 
 def _parts(kind: str, frame_id: Callable[[], int], nv: int) -> tuple[Part, ...]:
@@ -69,3 +69,8 @@ def build_task(
         is_force=kind == "force",
         frame=frame,
     )
+
+
+def com_task_index(tasks: Sequence[Task]) -> int | None:
+    """Index of the first task that controls the centre of mass (:data:`COM_KINDS`), None without one."""
+    return next((i for i, t in enumerate(tasks) if t.kind in COM_KINDS), None)

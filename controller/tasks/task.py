@@ -22,6 +22,9 @@ from controller.tasks.parts import Part
 
 Array = NDArray[np.float64]
 
+#: Task kinds whose first part is the centre of mass (x, y, z) [m].
+COM_KINDS: tuple[str, ...] = ("com", "com_orientation")
+
 
 @dataclass(frozen=True)
 class TaskTarget:

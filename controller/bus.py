@@ -86,7 +86,8 @@ class Bus:
         self._qp_failures = 0  # QP failures seen by the RT thread
         self._qp_reported = 0
         self._qp_reported_at = 0.0
-        self._divergences: list[float] = []  # the loop's ctx.divergences (appended by the RT thread only)
+        #: The loop's ``LoopContext.divergences`` (appended by the RT thread only; the node passes it).
+        self.divergences: list[float] = []
         self._divergences_reported = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -151,7 +152,6 @@ class Bus:
         """Per-tick hook: publish the state every ``state_every`` ticks."""
         if not info.output.qp_ok:
             self._qp_failures += 1
-        self._divergences = ctx.divergences
         if info.tick % self.state_every or not self.publishing:
             return
         start = time.perf_counter_ns()
@@ -229,8 +229,8 @@ class Bus:
                 )
                 self.publish_event(event("qp_failure", "", "", message))
                 self._qp_reported, self._qp_reported_at = count, now
-        while self._divergences_reported < len(self._divergences):
-            t = self._divergences[self._divergences_reported]
+        while self._divergences_reported < len(self.divergences):
+            t = self.divergences[self._divergences_reported]
             self._divergences_reported += 1
             busy = True
             message = (

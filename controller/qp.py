@@ -196,6 +196,10 @@ class TaskOrientedQp:
         self._e = np.zeros((self.n_c, self.n_var))
         self._h = np.eye(self.n_var)
         self._c = np.zeros((self.n_in, self.n_var))
+        # rows of C below the contact and torque rows select single variables and never change: the
+        # constant acceleration limits, then the per-tick bounded rows (only their l, u change)
+        selected = np.concatenate([self._limit_rows, self._bounded])
+        self._c[self._cc.shape[0] + k + np.arange(selected.size), selected] = 1.0
         self._a = np.zeros((self.n_eq, self.n_var))
         self._hw = np.zeros((self._amend.size, self._amend.size))
         self._h_weights = np.eye(self.n_var)
@@ -270,10 +274,7 @@ class TaskOrientedQp:
         c = self._c
         c[:n_cc] = terms.c_contact
         k = self._t_rho.shape[0]
-        c[n_cc : n_cc + k] = self._t_rho
-        c[n_cc + k :] = 0.0
-        selected = np.concatenate([self._limit_rows, self._bounded])  # constant, then per-tick bounds
-        c[n_cc + k + np.arange(selected.size), selected] = 1.0
+        c[n_cc : n_cc + k] = self._t_rho  # the rows below are constant (set in __init__)
         self._snapshot = snap
 
     # ---- per-tick -------------------------------------------------------------------------------

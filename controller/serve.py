@@ -152,6 +152,7 @@ class ControllerNode:
                 self.state_every,
                 self.settings.publisher == "thread",
             )
+            self.bus.divergences = self.loop.context.divergences
             self.bus.start()
             self.loop.on_slack = self.bus.on_tick  # encode + publish in the slack after each tick
             self.loop.start()

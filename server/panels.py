@@ -64,6 +64,11 @@ def _gain_command(task: str, gain: str) -> Command:
     return lambda value: ("gains", {"task": task, gain: float(value)})
 
 
+#: Event kinds shown as a notification as well as in the log (QP failures only in the log: they come in
+#: bursts).
+NOTIFIED_EVENTS = ("rejected", "error", "sim_diverged")
+
+
 @dataclass
 class _Field:
     """A widget mirrored from a state field: ``read(record)`` gives the controller's value."""
@@ -239,11 +244,7 @@ class Panels:
         self._events.appendleft(text)
         self.event_log.content = "\n\n".join(self._events)
         key = self._pending.pop(str(event.get("id", "")), None)
-        if kind in (
-            "rejected",
-            "error",
-            "sim_diverged",
-        ):  # QP failures go to the log only: they come in bursts
+        if kind in NOTIFIED_EVENTS:
             for client in self.server.get_clients().values():
                 client.add_notification(
                     title=f"controller: {kind}", body=text, auto_close_seconds=5.0, color="red"

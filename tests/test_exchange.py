@@ -30,6 +30,7 @@ from tests.hammer import PAYLOAD, WRITE_GAP_S, read_loop, write_loop
 
 HAMMER_MAX_S = 10.0  # [s] upper bound of the in-process hammer until it overlaps a write
 HAMMER_S = 1.0  # [s]
+MIN_ACCEPTED = 10  # checked reads that must get through [-]
 
 
 @dataclass(frozen=True)
@@ -88,8 +89,11 @@ def test_seqlock_reader_in_this_process_never_sees_a_torn_payload() -> None:
         accepted = busy = torn_accepted = torn_naive = 0
         start = time.monotonic()
         # At least HAMMER_S, and on until the unchecked copy has caught a write in progress (on a quiet
-        # machine that can take longer), at most HAMMER_MAX_S.
-        while (now := time.monotonic() - start) < HAMMER_S or (torn_naive == 0 and now < HAMMER_MAX_S):
+        # machine that can take longer) and a dozen checked reads got through the writer's stream of
+        # writes (on a loaded one most reads overlap a write and are refused), at most HAMMER_MAX_S.
+        while (now := time.monotonic() - start) < HAMMER_S or (
+            (torn_naive == 0 or accepted <= MIN_ACCEPTED) and now < HAMMER_MAX_S
+        ):
             version = buffer.read(out)
             if version is None:
                 busy += 1
@@ -105,7 +109,7 @@ def test_seqlock_reader_in_this_process_never_sees_a_torn_payload() -> None:
         buffer.close()
         buffer.unlink()
     assert torn_accepted == 0
-    assert accepted > 10
+    assert accepted > MIN_ACCEPTED
     assert torn_naive > 0, "the hammer never overlapped a write: the test proves nothing"
 
 

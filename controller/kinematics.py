@@ -67,15 +67,15 @@ class Kinematics:
 
     def frame_velocity(self, frame_id: int) -> Array:
         """[linear; angular] velocity of the frame origin in world-aligned axes [m/s, rad/s] (6,)."""
-        return self._frame_motion(frame_id)[0]
+        return self.frame_motion(frame_id)[0]
 
     def frame_drift(self, frame_id: int) -> Array:
         """Classical acceleration at q̈ = 0 in world-aligned axes: J̇ q̇ of the LWA Jacobian (6,)."""
-        return self._frame_motion(frame_id)[1]
+        return self.frame_motion(frame_id)[1]
 
-    def _frame_motion(self, frame_id: int) -> tuple[Array, Array]:
-        """Velocity and drift of a frame, computed once per tick (a position and an orientation task on
-        the same frame share them)."""
+    def frame_motion(self, frame_id: int) -> tuple[Array, Array]:
+        """Velocity and drift of a frame (:meth:`frame_velocity`, :meth:`frame_drift`), computed once per
+        tick (a position and an orientation task on the same frame share them)."""
         cached = self._motion_cache.get(frame_id)
         if cached is None:
             model, data = self.model, self.data

@@ -16,7 +16,7 @@ from controller.kinematics import Kinematics
 from controller.linalg import cod, dc_inverse, svd_rank_revealing
 from controller.model import load_robot
 from controller.qp import TaskOrientedQp
-from controller.tasks import Task, TaskStack, build_task
+from controller.tasks import Task, TaskStack, TaskTarget, build_task
 from controller.tasks.parts import ComPart, FrameOrientationPart, FramePositionPart, PosturePart
 from tests.oracle import KktOracle
 
@@ -122,6 +122,59 @@ def standing_problem(robot, v):
 
 def torque_from(snap, u, f_opt):
     return snap.t_tasks @ u + snap.t_w @ f_opt
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_stacked_task_evaluation_matches_jacobians_and_placements(robot, seed):
+    """The RT tick's stacked ẋ, x_d − x and ẍ* (one gather over every task) against Pinocchio's own
+    Jacobians (ẋ = J q̇) and placements, task by task, with masked rows (torso roll/yaw) and targets away
+    from the state."""
+    tasks = make_tasks(robot, [*TABLE1, ("posture", "posture", "", ())])
+    q, v = random_state(robot, seed)
+    kin = Kinematics(robot.pin_model)
+    kin.update_motion(q, v)
+    stack = TaskStack(tasks)
+    rng = np.random.default_rng(300 + seed)
+    targets = []
+    for t in tasks:
+        values = []
+        for part in t.parts:
+            if isinstance(part, FrameOrientationPart):
+                values.append(pin.exp3(rng.normal(0, 0.3, 3)))
+            else:
+                values.append(rng.normal(0, 0.5, part.dim))
+        targets.append(TaskTarget(tuple(values), rng.normal(0, 1, t.full_dim), rng.normal(0, 1, t.full_dim)))
+    reference = stack.evaluate(kin, targets).copy()
+    data = robot.pin_model.createData()
+    pin.computeJointJacobians(robot.pin_model, data, q)
+    pin.updateFramePlacements(robot.pin_model, data)
+    pin.centerOfMass(robot.pin_model, data, q)
+    jcom = pin.jacobianCenterOfMass(robot.pin_model, data, q)
+    for t, s, target in zip(tasks, stack.slices, targets, strict=True):
+        jac, err = [], []
+        for part, desired in zip(t.parts, target.values, strict=True):
+            if isinstance(part, ComPart):
+                jac.append(jcom)
+                err.append(desired - data.com[0])
+            elif isinstance(part, PosturePart):
+                jac.append(np.hstack([np.zeros((robot.k, 6)), np.eye(robot.k)]))
+                err.append(desired - q[7:])
+            else:
+                j6 = pin.getFrameJacobian(robot.pin_model, data, part.frame_id, pin.LOCAL_WORLD_ALIGNED)
+                placement = data.oMf[part.frame_id]
+                if isinstance(part, FramePositionPart):
+                    jac.append(j6[:3])
+                    err.append(desired - placement.translation)
+                else:
+                    jac.append(j6[3:])
+                    err.append(pin.log3(desired @ placement.rotation.T))
+        rows = list(t.rows)
+        velocity = (np.vstack(jac) @ v)[rows]
+        error = np.concatenate(err)[rows]
+        np.testing.assert_allclose(stack.velocity[s], velocity, atol=TOL, err_msg=t.name)
+        np.testing.assert_allclose(stack.error[s], error, atol=TOL, err_msg=t.name)
+        expected = target.acceleration[rows] + t.kp * error + t.kv * (target.velocity[rows] - velocity)
+        np.testing.assert_allclose(reference[s], expected, atol=TOL, err_msg=t.name)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

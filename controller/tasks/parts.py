@@ -8,6 +8,7 @@ and the error x_d − x (the SO(3) log for orientations, design.md §3).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Hashable
 
 import numpy as np
 import pinocchio as pin
@@ -19,27 +20,44 @@ Array = NDArray[np.float64]
 
 
 class Part(ABC):
-    """One block of rows of a task, ``dim`` rows wide (3 for points and orientations, k for posture)."""
+    """One block of rows of a task, ``dim`` rows wide (3 for points and orientations, k for posture).
+
+    ẋ and J̇ q̇ come from a *motion block* (:meth:`motion`) that parts with the same :attr:`motion_key`
+    share — a frame's 6-vectors [linear; angular] serve both its position and its orientation part — so the
+    RT tick reads each block once (``TaskStack``); this part's rows start at :attr:`motion_row` in it.
+    """
 
     dim: int
     #: True for parts whose value is a rotation matrix (error via log₃).
     rotational: bool = False
+    #: Size of the motion block [-] and this part's first row in it.
+    motion_size: int
+    motion_row: int = 0
+
+    @property
+    @abstractmethod
+    def motion_key(self) -> Hashable:
+        """Identifies the motion block (equal keys: the same block)."""
+
+    @abstractmethod
+    def motion(self, kin: Kinematics) -> tuple[Array, Array]:
+        """The motion block at the state of ``kin``: (ẋ, J̇ q̇), ``motion_size`` rows each."""
 
     @abstractmethod
     def value(self, kin: Kinematics) -> Array:
         """Current value: position (3,) [m], rotation (3 × 3) or joint angles (k,) [rad]."""
 
     @abstractmethod
-    def velocity(self, kin: Kinematics) -> Array:
-        """ẋ = J q̇ (dim,)."""
-
-    @abstractmethod
-    def drift(self, kin: Kinematics) -> Array:
-        """J̇ q̇ (dim,)."""
-
-    @abstractmethod
     def jacobian(self, kin: Kinematics) -> Array:
         """J (dim × n), after :meth:`Kinematics.update_dynamics`."""
+
+    def velocity(self, kin: Kinematics) -> Array:
+        """ẋ = J q̇ (dim,)."""
+        return self.motion(kin)[0][self.motion_row : self.motion_row + self.dim]
+
+    def drift(self, kin: Kinematics) -> Array:
+        """J̇ q̇ (dim,)."""
+        return self.motion(kin)[1][self.motion_row : self.motion_row + self.dim]
 
     def error(self, desired: Array, actual: Array) -> Array:
         """x_d − x (dim,)."""
@@ -50,15 +68,14 @@ class ComPart(Part):
     """Centre of mass position in world [m]."""
 
     dim = 3
+    motion_size = 3
+    motion_key = "com"
+
+    def motion(self, kin: Kinematics) -> tuple[Array, Array]:
+        return kin.com_velocity(), kin.com_drift()
 
     def value(self, kin: Kinematics) -> Array:
         return kin.com().copy()
-
-    def velocity(self, kin: Kinematics) -> Array:
-        return kin.com_velocity()
-
-    def drift(self, kin: Kinematics) -> Array:
-        return kin.com_drift()
 
     def jacobian(self, kin: Kinematics) -> Array:
         return kin.com_jacobian()
@@ -68,18 +85,20 @@ class FramePositionPart(Part):
     """Position of a frame origin in world [m]."""
 
     dim = 3
+    motion_size = 6
 
     def __init__(self, frame_id: int) -> None:
         self.frame_id = frame_id
 
+    @property
+    def motion_key(self) -> Hashable:
+        return ("frame", self.frame_id)
+
+    def motion(self, kin: Kinematics) -> tuple[Array, Array]:
+        return kin.frame_motion(self.frame_id)
+
     def value(self, kin: Kinematics) -> Array:
         return kin.placement(self.frame_id).translation.copy()
-
-    def velocity(self, kin: Kinematics) -> Array:
-        return kin.frame_velocity(self.frame_id)[:3]
-
-    def drift(self, kin: Kinematics) -> Array:
-        return kin.frame_drift(self.frame_id)[:3]
 
     def jacobian(self, kin: Kinematics) -> Array:
         return kin.frame_jacobian(self.frame_id)[:3]
@@ -90,18 +109,21 @@ class FrameOrientationPart(Part):
 
     dim = 3
     rotational = True
+    motion_size = 6
+    motion_row = 3
 
     def __init__(self, frame_id: int) -> None:
         self.frame_id = frame_id
 
+    @property
+    def motion_key(self) -> Hashable:
+        return ("frame", self.frame_id)
+
+    def motion(self, kin: Kinematics) -> tuple[Array, Array]:
+        return kin.frame_motion(self.frame_id)
+
     def value(self, kin: Kinematics) -> Array:
         return kin.placement(self.frame_id).rotation.copy()
-
-    def velocity(self, kin: Kinematics) -> Array:
-        return kin.frame_velocity(self.frame_id)[3:]
-
-    def drift(self, kin: Kinematics) -> Array:
-        return kin.frame_drift(self.frame_id)[3:]
 
     def jacobian(self, kin: Kinematics) -> Array:
         return kin.frame_jacobian(self.frame_id)[3:]
@@ -114,20 +136,19 @@ class FrameOrientationPart(Part):
 class PosturePart(Part):
     """Actuated joint angles [rad] (k,): J = S = [0 I], J̇ q̇ = 0."""
 
+    motion_key = "posture"
+
     def __init__(self, nv: int) -> None:
         self.nv = nv
-        self.dim = nv - 6
+        self.dim = self.motion_size = nv - 6
         self._jacobian = np.hstack([np.zeros((self.dim, 6)), np.eye(self.dim)])
         self._zero = np.zeros(self.dim)
 
+    def motion(self, kin: Kinematics) -> tuple[Array, Array]:
+        return kin.v[6:], self._zero
+
     def value(self, kin: Kinematics) -> Array:
         return kin.q[7:].copy()
-
-    def velocity(self, kin: Kinematics) -> Array:
-        return kin.v[6:]
-
-    def drift(self, kin: Kinematics) -> Array:
-        return self._zero
 
     def jacobian(self, kin: Kinematics) -> Array:
         return self._jacobian

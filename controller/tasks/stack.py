@@ -1,14 +1,16 @@
 """All tasks evaluated together on the RT tick, into preallocated stacked vectors.
 
 Per tick the controller needs, over all task rows (Σd): the error x_d − x, ẋ, J̇ q̇ and the PD
-reference ẍ* = ẍ_d + k_p e + k_v (ẋ_d − ẋ). Evaluating task by task costs ~10 µs of Python per task;
-the stack walks a precomputed plan of (part, selected rows, output slice) once and fills flat arrays.
+reference ẍ* = ẍ_d + k_p e + k_v (ẋ_d − ẋ). Evaluating task by task costs ~10 µs of Python per task.
+The stack instead reads each motion block once (a frame's velocity and drift serve all its parts),
+concatenates the blocks, the parts' full errors and the targets' ẋ_d, ẍ_d into flat buffers, and picks
+the selected rows with one precomputed gather each (``np.take``).
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,7 +72,33 @@ class TaskStack:
             else np.zeros(0, bool)
         )
         self._has_force = bool(self.is_force.any())
-        self._rows = [np.asarray(t.rows, dtype=np.intp) for t in self.tasks]
+        # gathers: motion blocks (one per distinct key), the parts' full errors, the targets' full rows
+        sources: dict[Hashable, tuple[Part, int]] = {}
+        motion_index: list[int] = []
+        error_index: list[int] = []
+        error_at = 0
+        for st in self.plan:
+            part = st.part
+            if part.motion_key not in sources:
+                sources[part.motion_key] = (part, sum(p.motion_size for p, _ in sources.values()))
+            block_at = sources[part.motion_key][1] + part.motion_row
+            picked = range(part.dim) if st.rows is None else st.rows.tolist()
+            motion_index.extend(block_at + r for r in picked)
+            error_index.extend(error_at + r for r in picked)
+            error_at += part.dim
+        self._sources = tuple(p for p, _ in sources.values())
+        self._motion_index = np.asarray(motion_index, dtype=np.intp)
+        self._error_index = np.asarray(error_index, dtype=np.intp)
+        self._motion_v = np.zeros(sum(p.motion_size for p in self._sources))
+        self._motion_d = np.zeros_like(self._motion_v)
+        self._full_error = np.zeros(error_at)
+        target_index: list[int] = []
+        target_at = 0
+        for task in self.tasks:
+            target_index.extend(target_at + r for r in task.rows)
+            target_at += task.full_dim
+        self._target_index = np.asarray(target_index, dtype=np.intp)
+        self._full_target = np.zeros(target_at)
         self.error = np.zeros(self.n)
         self.velocity = np.zeros(self.n)
         self.drift = np.zeros(self.n)
@@ -81,30 +109,32 @@ class TaskStack:
 
     def evaluate(self, kin: Kinematics, targets: Sequence[TaskTarget]) -> Array:
         """Fill error, velocity, drift and reference from ``kin`` (after ``update_motion``); return ẍ*."""
-        err, vel, drift = self.error, self.velocity, self.drift
-        vel_d, acc_d = self._vel_d, self._acc_d
-        for ti, target in enumerate(targets):
-            s, task_rows = self.slices[ti], self._rows[ti]
-            vel_d[s] = target.velocity[task_rows]
-            acc_d[s] = target.acceleration[task_rows]
+        ref = self.reference
+        if not self.plan:
+            return ref
+        blocks = [p.motion(kin) for p in self._sources]
+        np.concatenate([b[0] for b in blocks], out=self._motion_v)
+        np.concatenate([b[1] for b in blocks], out=self._motion_d)
+        vel = self._motion_v.take(self._motion_index, out=self.velocity)
+        self._motion_d.take(self._motion_index, out=self.drift)
+        values, errors = self._values, []
         for st in self.plan:
             part = st.part
             value = part.value(kin)
-            self._values[st.task][st.part_index] = value
-            target = targets[st.task]
-            rows = st.rows
-            if rows is None:  # all rows of the part: no fancy indexing (~1 µs each)
-                err[st.out] = part.error(target.values[st.part_index], value)
-                vel[st.out] = part.velocity(kin)
-                drift[st.out] = part.drift(kin)
-            else:
-                err[st.out] = part.error(target.values[st.part_index], value)[rows]
-                vel[st.out] = part.velocity(kin)[rows]
-                drift[st.out] = part.drift(kin)[rows]
-        ref = self.reference
+            values[st.task][st.part_index] = value
+            errors.append(part.error(targets[st.task].values[st.part_index], value))
+        np.concatenate(errors, out=self._full_error)
+        err = self._full_error.take(self._error_index, out=self.error)
+        full, index = self._full_target, self._target_index
+        np.concatenate([t.velocity for t in targets], out=full)
+        vel_d = full.take(index, out=self._vel_d)
+        np.concatenate([t.acceleration for t in targets], out=full)
+        acc_d = full.take(index, out=self._acc_d)
         np.multiply(self.kp, err, out=ref)
         ref += acc_d
-        ref += self.kv * (vel_d - vel)
+        vel_d -= vel
+        vel_d *= self.kv
+        ref += vel_d
         if self._has_force:
             for ti, (task, target) in enumerate(zip(self.tasks, targets, strict=True)):
                 if task.is_force and target.force is not None:

@@ -63,6 +63,7 @@ def _describe(asm: Assembly, t: Timings) -> dict[str, Any]:
         "qp_failures": t.qp_failures,
         "rt_ms_fresh_snapshot": _p50_p99(t.rt_new_ns),
         "rt_ms_same_snapshot": _p50_p99(t.rt_same_ns),
+        "prepare_ms": _p50_p99(t.prepare_ns),  # the adoption, in the RT thread's slack (not in rt_ms)
         "samples": {"rt": len(t.rt_ns), "nonrt": len(t.nonrt_ns)},
     }
 

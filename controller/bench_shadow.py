@@ -6,11 +6,13 @@ ticks) and RT step from the same state, without applying its torques. All varian
 realistic states (standing, or paper-1's moves), their QPs are warm-started by their own previous solution
 as in a running controller, and the machine's noise hits them alike: the variants run in a rotating order
 within each tick. Times are each call's own ``perf_counter_ns`` measurement (``StepOutput.rt_ns``,
-``DynamicsSnapshot.compute_ns``).
+``DynamicsSnapshot.compute_ns``). As in the paced loop, a fresh snapshot is adopted into the QP before the
+tick that uses it (``WholeBodyController.prepare``, the RT thread's slack work), timed on its own.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +32,7 @@ class Timings:
     rt_new_ns: list[int] = field(default_factory=list)  # ticks with a fresh snapshot (full QP matrix update)
     rt_same_ns: list[int] = field(default_factory=list)  # ticks reusing the snapshot
     nonrt_ns: list[int] = field(default_factory=list)  # refresh ticks
+    prepare_ns: list[int] = field(default_factory=list)  # refresh ticks: the adoption, before the tick
     twin_nonrt_ns: list[int] = field(default_factory=list)  # the twin's snapshot at the same states
     qp_iterations: list[int] = field(default_factory=list)
     qp_failures: int = 0
@@ -63,7 +66,7 @@ def shadow(
         WbcError: If the driver lets the robot fall (the timings would then not be of a standing robot).
     """
     twins = twins or {}
-    twin_ns = 0
+    twin_ns = prepare_ns = 0
     sim = Sim(robot, joint_damping=driver.spec.sim.joint_damping)
     sim.reset()
     state = sim.state()
@@ -92,6 +95,9 @@ def shadow(
                 snaps[name] = ctl.snapshot(state.q, tick)
                 if twin is not None and tick % (2 * refresh_every) != 0:
                     twin_ns = twin.controller.snapshot(state.q, tick).compute_ns
+                start = time.perf_counter_ns()
+                ctl.prepare(snaps[name])
+                prepare_ns = time.perf_counter_ns() - start
             result = ctl.step(state.q, state.v, asm.targets.at(state.t), snaps[name])
             if tick < warmup:
                 continue
@@ -101,6 +107,7 @@ def shadow(
             record.qp_failures += not result.qp_ok
             if refresh:
                 record.nonrt_ns.append(snaps[name].compute_ns)
+                record.prepare_ns.append(prepare_ns)
                 if name in twins:
                     record.twin_nonrt_ns.append(twin_ns)
         sim.apply(command.torque)

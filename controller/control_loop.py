@@ -31,6 +31,7 @@ from controller.pacing import Pacer
 from controller.scheduling import pin, prioritise, split_cpus
 from controller.sim import Sim
 from controller.timing import LoopStatus, TickRing, window_status
+from controller.wbc import WholeBodyController
 
 
 class ControlLoop:
@@ -191,10 +192,13 @@ class ControlLoop:
         clock, stop, commands = time.perf_counter_ns, self._stop, self.commands
         adopt_ns = math.inf if o.adopt_lateness_s is None else o.adopt_lateness_s * 1e9
         max_age = o.adopt_max_age
+        preparing = o.prefetch and o.prepare and o.paced
         every = o.adopt_every if o.adopt_every is not None else (2 if o.paced else 1)
         adopted_at = -every
-        snap = previous = pending = first
+        snap = previous = first
         prefetch, reset_on_divergence, post_next = o.prefetch, o.reset_on_divergence, o.post_next_state
+        work = SlackWork(nonrt, ctl, first, preparing)
+        fetcher = work.poll if prefetch and o.fetch_while_waiting else None
         following = None  # the state after the last step, posted at the end of that tick (post_next_state)
         tick, late_total, qp_failures = 0, 0, 0
         origin = clock()
@@ -204,7 +208,7 @@ class ControlLoop:
         window_start = origin
         try:
             while tick < n_max and not stop.is_set():
-                due = pacer.wait() if pacer is not None else clock()
+                due = pacer.wait(fetcher) if pacer is not None else clock()
                 start = clock()
                 if not commands.empty():
                     self._drain()
@@ -214,8 +218,12 @@ class ControlLoop:
                     nonrt.post_state(tick, state.q, ctl.method_index)
                 else:
                     state = following  # posted at the end of the previous tick
-                if (tick - adopted_at >= every and start - due <= adopt_ns) or tick - snap.tick >= max_age:
-                    snap = pending if prefetch else nonrt.latest()
+                prepared = work.take_prepared()
+                if prepared is not None:  # already in the QP (the slack's work): no cost here
+                    snap = prepared
+                    adopted_at = tick
+                elif (tick - adopted_at >= every and start - due <= adopt_ns) or tick - snap.tick >= max_age:
+                    snap = work.snapshot if prefetch else nonrt.latest()
                     if snap is not previous:
                         adopted_at = tick
                 targets = gen.at(state.t)
@@ -243,8 +251,10 @@ class ControlLoop:
                     due - origin, start - due, end - start, out.rt_ns, nonrt_ms * 1e6, tick - snap.tick,
                     out.qp_iterations, out.qp_ok, late,
                 )  # fmt: skip
-                if prefetch:  # poll + decode in the slack before the next tick, off its critical path
-                    pending = nonrt.latest()
+                if prefetch:  # poll + decode (+ prepare) in the slack, off the next tick's critical path
+                    work.in_use = snap
+                    work.adopt_next = tick + 1 - adopted_at >= every or tick + 1 - snap.tick >= max_age
+                    work.after_tick()
                 late_total += late
                 qp_failures += not out.qp_ok
                 tick += 1
@@ -281,6 +291,58 @@ class ControlLoop:
             rejected_commands=self._rejected,
             last_rejection=self._last_rejection,
         )
+
+
+#: While busy-waiting, fetch the next snapshot only if at least this much time is left before the due
+#: time [ns] (a decode takes ~20–80 µs), and adopt it into the QP there (``WholeBodyController.prepare``,
+#: ~80–150 µs) only with this much left. Overrunning costs the next tick a late start, not a late tick: a
+#: tick is late when it *ends* a period after its due time, and it takes ~0.3 ms of the 1 ms.
+FETCH_GUARD_NS = 50_000
+PREPARE_GUARD_NS = 150_000
+
+
+class SlackWork:
+    """The RT thread's work in the slack: fetch the newest snapshot (``prefetch``) and, when the next tick
+    will take it, adopt it into the QP there (``prepare``), so that tick costs what a tick that keeps its
+    snapshot costs. The loop sets :attr:`adopt_next` after each tick."""
+
+    def __init__(
+        self,
+        nonrt: NonRtThread | NonRtProcess,
+        controller: WholeBodyController,
+        first: DynamicsSnapshot,
+        prepare: bool,
+    ) -> None:
+        self.nonrt = nonrt
+        self.controller = controller
+        self.prepare = prepare
+        self.snapshot = first  # the newest fetched
+        self.in_use = first  # the snapshot of the last tick
+        self.prepared: DynamicsSnapshot | None = None  # fetched and adopted into the QP: the next tick's
+        self.adopt_next = False
+
+    def after_tick(self) -> None:
+        """Right after a tick: fetch, and prepare if the next tick adopts."""
+        self.snapshot = self.nonrt.latest()
+        self._prepare()
+
+    def poll(self, remaining_ns: int) -> None:
+        """Pacer idle hook: a poll costs ~1 µs when nothing is new, a decode when something is."""
+        if remaining_ns > FETCH_GUARD_NS:
+            self.snapshot = self.nonrt.latest()
+            if remaining_ns > PREPARE_GUARD_NS:
+                self._prepare()
+
+    def take_prepared(self) -> DynamicsSnapshot | None:
+        """The snapshot already in the QP, which the tick starting now must use (None: none)."""
+        snap, self.prepared = self.prepared, None
+        return snap
+
+    def _prepare(self) -> None:
+        snap = self.snapshot
+        if self.prepare and self.adopt_next and snap is not self.prepared and snap is not self.in_use:
+            self.controller.prepare(snap)
+            self.prepared = snap
 
 
 def run_metered(options: LoopOptions) -> tuple[ControlLoop, LoadMeter]:

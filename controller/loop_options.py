@@ -75,11 +75,21 @@ class LoopOptions:
             already behind keeps the current one and catches up. None: always take the newest.
         prefetch: Poll (and, for the process route, decode ~20–80 µs) the newest snapshot at the end of
             each tick, in its slack, rather than at the start of the next one.
+        fetch_while_waiting: With ``prefetch`` and paced: keep fetching while busy-waiting for the next
+            due time (until ``control_loop.FETCH_GUARD_NS`` before it), so a snapshot the worker finishes
+            in the slack is taken at the next tick instead of the one after.
+        prepare: Paced, with ``prefetch``: adopt the fetched snapshot into the QP in the slack when the next
+            tick will take it (``WholeBodyController.prepare``: the QP's matrix update and refactorisation,
+            ~60 µs of the adopting tick otherwise), so every tick costs what a tick that keeps its snapshot
+            costs (strategy study, docs/performance.md: RT p50 0.25–0.39 → 0.17–0.32 ms). Unpaced loops
+            never prepare: there it would add a solve to every adoption.
         adopt_every: ... and at most every this many ticks [ticks]: each adoption costs the RT tick the QP's
-            full matrix update (~0.08 ms), so adopting every 2nd or 3rd tick halves or thirds the expensive
-            ticks for one or two ticks of snapshot age. None: 2 when paced (late ticks 2.0 → 0.56 %, age p99
-            5 → 4, docs/performance.md), 1 unpaced (ticks then come faster than snapshots, and the age in
-            ticks grows with the speed: with 2, one of two 20 s runs of paper-1 lifted a foot).
+            full matrix update (~0.08 ms) or, with ``prepare``, the slack ~0.1 ms and the worker a busier
+            neighbour; adopting every 2nd or 3rd tick halves or thirds that for one or two ticks of
+            snapshot age. None: 2 when paced (late ticks 2.0 → 0.56 %, age p99 5 → 4 without ``prepare``;
+            with it, every tick gave fewer late ticks on a fast machine and more on a slow one), 1 unpaced
+            (ticks then come faster than snapshots, and the age in ticks grows with the speed: with 2, one
+            of two 20 s runs of paper-1 lifted a foot).
         adopt_max_age: ... unless the snapshot in use is this old [ticks]: then take the newest anyway.
         status_every: Ticks per status window (the status line, rate and percentiles) [ticks].
         ring_ticks: Ticks of timing kept in the ring buffer [ticks].
@@ -108,6 +118,8 @@ class LoopOptions:
     nonrt_nice: int = 0
     adopt_lateness_s: float | None = 2e-4
     prefetch: bool = True
+    fetch_while_waiting: bool = True
+    prepare: bool = True
     adopt_every: int | None = None
     adopt_max_age: int = 10
     status_every: int = 1000

@@ -133,6 +133,11 @@ class MultiMethodController(WholeBodyController):
         return super().snapshot(q, tick, RESOLUTION[method or self.method])
 
     # ---- RT -----------------------------------------------------------------------------------------
+    def prepare(self, snap: DynamicsSnapshot) -> None:
+        """Adopt ``snap`` ahead of its tick (only the proposed/pinv QP reads snapshots)."""
+        if self._active is None:
+            super().prepare(snap)
+
     def step(
         self,
         q: Array,

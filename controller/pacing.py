@@ -64,8 +64,12 @@ class Pacer:
         """The first tick is due now."""
         self._next = self.origin_ns = self._clock()
 
-    def wait(self) -> int:
-        """Block until the next tick is due; return its due time s_k [ns] (clock units, before re-sync)."""
+    def wait(self, idle: Callable[[int], object] | None = None) -> int:
+        """Block until the next tick is due; return its due time s_k [ns] (clock units, before re-sync).
+
+        ``idle(remaining_ns)`` is called on every turn of the busy-wait with the time left until the due
+        time [ns] (the loop fetches the next snapshot there); it must be short.
+        """
         due = self._next
         now = self._clock()
         lag = now - due
@@ -80,7 +84,9 @@ class Pacer:
             remaining = -lag - self.spin_ns
             if remaining > 0:
                 self._sleep(remaining * 1e-9)
-            while self._clock() < due:
+            while (now := self._clock()) < due:
+                if idle is not None:
+                    idle(due - now)
                 self._sleep(0.0)  # releases the GIL and yields, but keeps this CPU awake
         self._next = due + self.period_ns
         return due

@@ -277,6 +277,24 @@ class TaskOrientedQp:
         c[n_cc : n_cc + k] = self._t_rho  # the rows below are constant (set in __init__)
         self._snapshot = snap
 
+    def prepare(self, snap: DynamicsSnapshot) -> None:
+        """Adopt ``snap`` ahead of the tick that will use it (in the RT thread's slack).
+
+        Adopting a snapshot costs the tick that takes it ~60 µs (measured, paper-1): the matrix update
+        here, proxsuite's copy and scaling of H, A, C, and the refactorisation in its next solve (45 vs
+        20 µs). ``prepare`` does all three now — it solves once with the new matrices and the last tick's
+        vectors — so the next :meth:`solve` with ``snap`` only updates g, l, u; it warm-starts from that
+        solve instead of the last tick's. Does nothing before the first solve or if ``snap`` is current.
+        """
+        if not self._initialised or (snap is self._snapshot and not self._weights_changed):
+            return
+        self._update_matrices(snap)
+        self._qp.update(
+            H=self._h, g=self._g, A=self._a, b=self._b, C=self._c, l=self._l, u=self._u,
+            update_preconditioner=False,
+        )  # fmt: skip
+        self._qp.solve()
+
     # ---- per-tick -------------------------------------------------------------------------------
     def solve(
         self,

@@ -36,7 +36,17 @@ _BASE = {
 _FIFO = {"rt_priority": 50}
 _SKIP = {"resync_s": 2e-3}
 _SPIN = {"spin_s": 1e-3}  # busy-wait the whole slack: the vCPU never idles between ticks
-_DEFAULT = {**_SKIP, **_SPIN, "rt_nice": -20, "prefetch": True, "post_next_state": True, "adopt_every": None}
+_DEFAULT = {
+    **_SKIP,
+    **_SPIN,
+    "rt_nice": -20,
+    "prefetch": True,
+    "post_next_state": True,
+    "adopt_every": None,
+    "fetch_while_waiting": True,
+    "prepare": True,
+}
+_NO_WAIT = {"fetch_while_waiting": False, "prepare": False}
 STRATEGIES: dict[str, dict[str, Any]] = {
     "thread, switch 5 ms (default)": {"nonrt": "thread"},
     "thread, switch 0.2 ms": {"nonrt": "thread", "switch_interval_s": 2e-4},
@@ -45,9 +55,12 @@ STRATEGIES: dict[str, dict[str, Any]] = {
     "process, RT FIFO, resync 2 ms": {"nonrt": "process", **_FIFO, **_SKIP},
     "process, resync 2 ms, spin": {"nonrt": "process", **_SKIP, **_SPIN},
     "process, resync 2 ms, spin, RT nice -20": {"nonrt": "process", **_SKIP, **_SPIN, "rt_nice": -20},
-    "+ prefetch": {"nonrt": "process", **_DEFAULT, "post_next_state": False, "adopt_every": 1},
-    "+ state posted at the end of the tick": {"nonrt": "process", **_DEFAULT, "adopt_every": 1},
-    "loop default (+ adopt every 2nd tick)": {"nonrt": "process", **_DEFAULT},
+    "+ prefetch": {"nonrt": "process", **_DEFAULT, **_NO_WAIT, "post_next_state": False, "adopt_every": 1},
+    "+ state posted at the end of the tick": {"nonrt": "process", **_DEFAULT, **_NO_WAIT, "adopt_every": 1},
+    "+ adopt every 2nd tick": {"nonrt": "process", **_DEFAULT, **_NO_WAIT},
+    "+ fetch while waiting": {"nonrt": "process", **_DEFAULT, "prepare": False},
+    "loop default (+ prepare in the slack)": {"nonrt": "process", **_DEFAULT},
+    "+ prepare in the slack, adopt every tick": {"nonrt": "process", **_DEFAULT, "adopt_every": 1},
     "loop default, adopt every 3": {"nonrt": "process", **_DEFAULT, "adopt_every": 3},
     "loop default, pinned CPUs": {"nonrt": "process", **_DEFAULT, "pin_cpus": True},
 }

@@ -165,6 +165,12 @@ class WholeBodyController:
         return dataclasses.replace(snap, qp_terms=tuple(terms), compute_ns=snap.compute_ns + spent)
 
     # ---- RT ---------------------------------------------------------------------------------------
+    def prepare(self, snap: DynamicsSnapshot) -> None:
+        """Adopt ``snap`` into the QP before the tick that uses it, in the RT thread's slack
+        (:meth:`TaskOrientedQp.prepare`); the next :meth:`step` with ``snap`` then costs what a tick that
+        keeps its snapshot costs."""
+        self.qp.prepare(snap)
+
     def measure(self, q: Array, v: Array) -> None:
         """Update the RT kinematics at (q, q̇): frames, velocities, drifts, h = b + g."""
         self.kin_rt.update_motion(q, v)

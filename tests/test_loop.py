@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from controller.control_loop import ControlLoop
+from controller.control_loop import FETCH_GUARD_NS, PREPARE_GUARD_NS, ControlLoop, SlackWork
 from controller.errors import WbcError
 from controller.headless import RunOptions, run
 from controller.loop import run_async
@@ -68,6 +68,73 @@ def test_pacer_resyncs_instead_of_bursting_after_a_long_stall() -> None:
     start = clock.now
     assert pacer.wait() == start + 1_000_000  # the schedule restarted from now: no burst of 249 ticks
     assert pacer.resyncs == 1 and pacer.skipped == 249
+
+
+def test_pacer_hands_its_busy_wait_to_an_idle_hook_until_the_due_time() -> None:
+    clock = FakeClock()
+    pacer = Pacer(1_000_000, spin_ns=1_000_000, clock=clock, sleep=clock.sleep)
+    pacer.start()
+    pacer.wait()
+    left: list[int] = []
+
+    def idle(remaining_ns: int) -> None:
+        left.append(remaining_ns)
+        clock.now += 300_000  # the hook's own work advances the clock
+
+    assert pacer.wait(idle) == 1_000_000
+    assert left == [1_000_000, 700_000, 400_000, 100_000] and clock.now == 1_200_000
+
+
+class _Source:
+    """A non-RT side whose newest snapshot is set by hand."""
+
+    def __init__(self, first: object) -> None:
+        self.newest = first
+
+    def latest(self) -> object:
+        return self.newest
+
+
+class _Preparer:
+    def __init__(self) -> None:
+        self.prepared: list[object] = []
+
+    def prepare(self, snap: object) -> None:
+        self.prepared.append(snap)
+
+
+def test_slack_work_prepares_the_newest_snapshot_only_for_a_tick_that_adopts() -> None:
+    a, b, c = object(), object(), object()
+    source, ctl = _Source(a), _Preparer()
+    work = SlackWork(source, ctl, a, prepare=True)  # type: ignore[arg-type]
+    work.adopt_next = True
+    work.after_tick()  # nothing new: the snapshot in use is not prepared again
+    assert ctl.prepared == [] and work.take_prepared() is None
+    source.newest = b
+    work.adopt_next = False
+    work.after_tick()  # new, but the next tick keeps its snapshot: fetched only
+    assert work.snapshot is b and ctl.prepared == []
+    work.adopt_next = True
+    work.after_tick()
+    assert ctl.prepared == [b]
+    source.newest = c
+    work.poll(FETCH_GUARD_NS + 1)  # arrives while waiting, too close to the due time to prepare
+    assert work.snapshot is c and ctl.prepared == [b]
+    assert work.take_prepared() is b and work.take_prepared() is None  # the tick takes b, once
+    work.in_use = b
+    work.poll(PREPARE_GUARD_NS + 1)  # the next wait has time: c is prepared there
+    assert ctl.prepared == [b, c]
+    work.after_tick()
+    assert ctl.prepared == [b, c] and work.take_prepared() is c
+    source.newest = a
+    work.poll(FETCH_GUARD_NS - 1)  # too close even to fetch
+    assert work.snapshot is c
+    work.poll(PREPARE_GUARD_NS + 1)
+    assert ctl.prepared == [b, c, a]
+    off = SlackWork(source, ctl, a, prepare=False)  # type: ignore[arg-type]
+    source.newest, off.adopt_next = b, True
+    off.after_tick()
+    assert off.snapshot is b and off.take_prepared() is None and ctl.prepared == [b, c, a]
 
 
 def test_pacer_rejects_bad_parameters() -> None:

@@ -303,6 +303,38 @@ def test_qp_solution_meets_every_row_and_stays_dynamically_consistent(robot, see
         )
 
 
+@pytest.mark.parametrize("prepared", [False, True])
+def test_a_new_snapshot_adopted_in_the_slack_gives_the_same_solution(robot, prepared):
+    """Oracle 4 across an adoption: after a solve at one state, the QP takes the snapshot of another — in
+    the tick's own solve, or beforehand with ``prepare`` (the RT thread's slack) — and its solution there
+    meets every row and is realised exactly by the KKT system at that state."""
+    v = np.random.default_rng(7).normal(0, 0.2, robot.nv)
+    tasks, contacts, q, snap, (c, h, a_c) = standing_problem(robot, v)
+    limit = robot.torque_limits.copy()
+    qp = TaskOrientedQp(tasks, contacts, -limit, limit)
+    qp.set_weights([1e7, 1e7, 1e3, 1e3, 1e3], 1.0)
+    ref = np.random.default_rng(8).normal(0, 3.0, c.size)
+    assert qp.solve(snap, ref, c, h, a_c).ok
+    q2 = q.copy()
+    q2[7:] += np.random.default_rng(9).normal(0, 0.01, robot.k)
+    snap2 = compute_snapshot(Kinematics(robot.pin_model), q2, tasks, contacts)
+    c2, h2, a_c2 = drifts(robot, tasks, contacts, q2, v, snap2)
+    if prepared:
+        qp.prepare(snap2)
+    res = qp.solve(snap2, ref, c2, h2, a_c2)
+    assert res.ok, res.status
+    cc, dc = stacked_rows(tuple(contacts))
+    assert np.all(cc @ res.contact_wrench <= dc + 1e-5)
+    assert np.all(np.abs(res.torque) <= limit + 1e-5)
+    oracle = KktOracle(robot.pin_model, q2, v, [ct.frame_id for ct in contacts])
+    qdd, f_kkt = oracle.solve(res.torque)
+    np.testing.assert_allclose(f_kkt, res.contact_wrench, atol=1e-6 * np.abs(f_kkt).max())
+    for t, s in zip(tasks, snap2.task_slices, strict=True):
+        np.testing.assert_allclose(
+            task_acceleration(oracle, t, qdd), res.xdd_opt[s], atol=TOL, err_msg=t.name
+        )
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_bounded_task_rows_hold_in_the_realised_motion(robot, seed):
     """The state-dependent limits on ẍ^opt (capture.py's, on CoM x and y) hold for the motion the KKT

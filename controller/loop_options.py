@@ -75,9 +75,11 @@ class LoopOptions:
             already behind keeps the current one and catches up. None: always take the newest.
         prefetch: Poll (and, for the process route, decode ~20–80 µs) the newest snapshot at the end of
             each tick, in its slack, rather than at the start of the next one.
-        fetch_while_waiting: With ``prefetch`` and paced: keep fetching while busy-waiting for the next
-            due time (until ``control_loop.FETCH_GUARD_NS`` before it), so a snapshot the worker finishes
-            in the slack is taken at the next tick instead of the one after.
+        fetch_while_waiting: With ``prefetch`` and paced: keep fetching (and preparing) while busy-waiting
+            for the next due time (until ``control_loop.FETCH_GUARD_NS`` before it), so a snapshot the
+            worker finishes in the slack is taken a tick earlier. Off by default: with the Zenoh bus in
+            the process (its threads share the GIL with the spin) it made the late ticks publishing at
+            1 kHz 10–17 % against 1.4–3.9 % (``wbc-studio bus-bench``, alternated runs, session 5).
         prepare: Paced, with ``prefetch``: adopt the fetched snapshot into the QP in the slack when the next
             tick will take it (``WholeBodyController.prepare``: the QP's matrix update and refactorisation,
             ~60 µs of the adopting tick otherwise), so every tick costs what a tick that keeps its snapshot
@@ -118,7 +120,7 @@ class LoopOptions:
     nonrt_nice: int = 0
     adopt_lateness_s: float | None = 2e-4
     prefetch: bool = True
-    fetch_while_waiting: bool = True
+    fetch_while_waiting: bool = False
     prepare: bool = True
     adopt_every: int | None = None
     adopt_max_age: int = 10

@@ -43,7 +43,7 @@ _DEFAULT = {
     "prefetch": True,
     "post_next_state": True,
     "adopt_every": None,
-    "fetch_while_waiting": True,
+    "fetch_while_waiting": False,
     "prepare": True,
 }
 _NO_WAIT = {"fetch_while_waiting": False, "prepare": False}
@@ -58,9 +58,10 @@ STRATEGIES: dict[str, dict[str, Any]] = {
     "+ prefetch": {"nonrt": "process", **_DEFAULT, **_NO_WAIT, "post_next_state": False, "adopt_every": 1},
     "+ state posted at the end of the tick": {"nonrt": "process", **_DEFAULT, **_NO_WAIT, "adopt_every": 1},
     "+ adopt every 2nd tick": {"nonrt": "process", **_DEFAULT, **_NO_WAIT},
-    "+ fetch while waiting": {"nonrt": "process", **_DEFAULT, "prepare": False},
     "loop default (+ prepare in the slack)": {"nonrt": "process", **_DEFAULT},
     "+ prepare in the slack, adopt every tick": {"nonrt": "process", **_DEFAULT, "adopt_every": 1},
+    "+ prepare, fetch while waiting": {"nonrt": "process", **_DEFAULT, "fetch_while_waiting": True},
+    "+ fetch while waiting, no prepare": {"nonrt": "process", **_NO_WAIT, "fetch_while_waiting": True},
     "loop default, adopt every 3": {"nonrt": "process", **_DEFAULT, "adopt_every": 3},
     "loop default, pinned CPUs": {"nonrt": "process", **_DEFAULT, "pin_cpus": True},
 }

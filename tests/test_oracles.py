@@ -289,6 +289,12 @@ def test_qp_solution_meets_every_row_and_stays_dynamically_consistent(robot, see
     qp.set_weights([1e7, 1e7, 1e3, 1e3, 1e3], 1.0)
     ref = np.random.default_rng(400 + seed).normal(0, 3.0, c.size)
     res = qp.solve(snap, ref, c, h, a_c)
+    assert_oracle_4(robot, tasks, contacts, q, v, snap, res, limit)
+
+
+def assert_oracle_4(robot, tasks, contacts, q, v, snap, res, limit):
+    """Every row of eq. 15 and the torque limits hold, G F_c^opt = 0, and the KKT system at (q, v) given
+    the QP's Γ realises its predicted wrench and every task's ẍ^opt."""
     assert res.ok, res.status
     cc, dc = stacked_rows(tuple(contacts))
     assert np.all(cc @ res.contact_wrench <= dc + 1e-5)
@@ -322,17 +328,7 @@ def test_a_new_snapshot_adopted_in_the_slack_gives_the_same_solution(robot, prep
     if prepared:
         qp.prepare(snap2)
     res = qp.solve(snap2, ref, c2, h2, a_c2)
-    assert res.ok, res.status
-    cc, dc = stacked_rows(tuple(contacts))
-    assert np.all(cc @ res.contact_wrench <= dc + 1e-5)
-    assert np.all(np.abs(res.torque) <= limit + 1e-5)
-    oracle = KktOracle(robot.pin_model, q2, v, [ct.frame_id for ct in contacts])
-    qdd, f_kkt = oracle.solve(res.torque)
-    np.testing.assert_allclose(f_kkt, res.contact_wrench, atol=1e-6 * np.abs(f_kkt).max())
-    for t, s in zip(tasks, snap2.task_slices, strict=True):
-        np.testing.assert_allclose(
-            task_acceleration(oracle, t, qdd), res.xdd_opt[s], atol=TOL, err_msg=t.name
-        )
+    assert_oracle_4(robot, tasks, contacts, q2, v, snap2, res, limit)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

@@ -81,8 +81,8 @@ class ComPart(Part):
         return kin.com_jacobian()
 
 
-class FramePositionPart(Part):
-    """Position of a frame origin in world [m]."""
+class _FramePart(Part):
+    """A part of a frame's motion: rows ``motion_row`` … + 3 of its LWA [linear; angular] 6-vectors."""
 
     dim = 3
     motion_size = 6
@@ -96,37 +96,27 @@ class FramePositionPart(Part):
 
     def motion(self, kin: Kinematics) -> tuple[Array, Array]:
         return kin.frame_motion(self.frame_id)
+
+    def jacobian(self, kin: Kinematics) -> Array:
+        row = self.motion_row
+        return kin.frame_jacobian(self.frame_id)[row : row + 3]
+
+
+class FramePositionPart(_FramePart):
+    """Position of a frame origin in world [m]."""
 
     def value(self, kin: Kinematics) -> Array:
         return kin.placement(self.frame_id).translation.copy()
 
-    def jacobian(self, kin: Kinematics) -> Array:
-        return kin.frame_jacobian(self.frame_id)[:3]
 
-
-class FrameOrientationPart(Part):
+class FrameOrientationPart(_FramePart):
     """Orientation of a frame; rows are world roll/pitch/yaw rates (angular velocity in world axes)."""
 
-    dim = 3
     rotational = True
-    motion_size = 6
     motion_row = 3
-
-    def __init__(self, frame_id: int) -> None:
-        self.frame_id = frame_id
-
-    @property
-    def motion_key(self) -> Hashable:
-        return ("frame", self.frame_id)
-
-    def motion(self, kin: Kinematics) -> tuple[Array, Array]:
-        return kin.frame_motion(self.frame_id)
 
     def value(self, kin: Kinematics) -> Array:
         return kin.placement(self.frame_id).rotation.copy()
-
-    def jacobian(self, kin: Kinematics) -> Array:
-        return kin.frame_jacobian(self.frame_id)[3:]
 
     def error(self, desired: Array, actual: Array) -> Array:
         """log₃(R_d Rᵀ): the world-frame rotation vector taking R to R_d [rad] (3,)."""

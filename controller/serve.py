@@ -193,6 +193,7 @@ def run(
     """Run a node until Ctrl-C/SIGTERM (or ``loop_options.duration_s``); print a line per second."""
     zenoh.init_log_from_env_or("error")
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})  # one sent during start-up arrives now
     node = ControllerNode(settings, loop_options)
     printed = 0
     last_published, last_time = 0, time.monotonic()

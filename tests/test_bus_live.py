@@ -298,3 +298,20 @@ def test_a_diverged_simulation_is_reset_to_standing_and_announced(tmp_path: Path
         np.testing.assert_allclose(after["com"], standing["com"], atol=0.005)
         events.undeclare()
         state.undeclare()
+
+
+@pytest.mark.parametrize("after_s", [0.3, 1.5])
+def test_sigterm_during_start_up_is_a_clean_stop(tmp_path: Path, after_s: float) -> None:
+    """The studio stops its controller with SIGTERM, possibly before the controller's node is up (it is
+    still importing Pinocchio, MuJoCo and Zenoh, or building the node): that is a clean stop too, exit 0."""
+    log = tmp_path / "controller.log"
+    process = spawn_controller(free_endpoint(), log=log)
+    try:
+        time.sleep(after_s)
+        assert process.poll() is None, log.read_text()
+        code = stop_controller(process)
+        assert code == 0, f"controller exit code {code}; log:\n{log.read_text()[-3000:]}"
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()

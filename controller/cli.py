@@ -10,7 +10,6 @@ computation-cost benchmark), ``compare`` (one scenario with several methods, ove
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 
@@ -355,18 +354,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "headless":
             return _headless(args)
         if args.command == "controller":
-            # SIGTERM is a clean stop from the first instant, not only once the node runs: the studio stops
-            # its controller with it, possibly while the controller still imports Pinocchio, MuJoCo and
-            # Zenoh (~2–3 s). A KeyboardInterrupt raised into those imports (inside a C extension's init)
-            # can end the process by SIGINT, so SIGTERM stays blocked until serve.run has its handler.
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+            from controller import sigterm
+
+            sigterm.hold()  # a clean stop from here on, also during the imports (controller/sigterm.py)
             try:
                 return _controller(args)
             except KeyboardInterrupt:
                 print("controller: stopped during start-up", flush=True)
                 return 0
             finally:
-                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+                sigterm.release()
         if args.command == "bench":
             return _bench(args)
         if args.command == "compare":

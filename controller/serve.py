@@ -21,6 +21,7 @@ from types import FrameType
 
 import zenoh
 
+from controller import sigterm
 from controller.bus import Bus
 from controller.commands import CommandBuilder
 from controller.config_reply import catalog, config_reply, encode_reply, presets
@@ -193,7 +194,7 @@ def run(
     """Run a node until Ctrl-C/SIGTERM (or ``loop_options.duration_s``); print a line per second."""
     zenoh.init_log_from_env_or("error")
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})  # one sent during start-up arrives now
+    sigterm.release()  # one sent during start-up (held since the process began) arrives now
     node = ControllerNode(settings, loop_options)
     printed = 0
     last_published, last_time = 0, time.monotonic()

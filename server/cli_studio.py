@@ -16,6 +16,7 @@ import sys
 import time
 from types import FrameType
 
+from controller.sigterm import popen_holding_sigterm
 from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT
 
 DEFAULT_PORT = 8080
@@ -102,7 +103,9 @@ def run_studio(args: argparse.Namespace) -> int:
     command = [sys.executable, "-m", "controller.cli", "controller", "--scenario", args.studio_scenario]
     command += ["--listen", args.studio_listen]
     signal.signal(signal.SIGTERM, _raise_interrupt)
-    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, start_new_session=True)
+    # SIGTERM held from the child's first instant: stop_process's SIGTERM is then a clean stop even while
+    # the controller still starts (controller/sigterm.py)
+    child = popen_holding_sigterm(command, stdout=subprocess.DEVNULL, start_new_session=True)
     app = StudioApp(AppOptions(host=args.studio_host, port=args.studio_port, connect=args.studio_listen))
     code = 0
     try:

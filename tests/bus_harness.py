@@ -16,6 +16,7 @@ import numpy as np
 import zenoh
 
 from controller.client import Controller, fetch_config
+from controller.sigterm import popen_holding_sigterm
 from controller.zenoh_config import open_client
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,7 +27,7 @@ START_TIMEOUT_S = 120.0  # [s] a controller builds its model and spawns its work
 def spawn_controller(endpoint: str, *extra: str, log: Path | None = None) -> subprocess.Popen[bytes]:
     """``python -m controller.cli controller --listen ENDPOINT ...`` with cwd = the repository root."""
     out = open(log, "wb") if log is not None else subprocess.DEVNULL
-    return subprocess.Popen(
+    return popen_holding_sigterm(  # as the studio spawns it: SIGTERM is a clean stop from the start
         # --no-spin: sleep through the slack instead of busy-waiting, which leaves the CPU to the worker
         # process and to the other test processes on this shared 2-core machine; the worker at nice −5
         # keeps the snapshot young when other programs load the machine (best effort without the right)

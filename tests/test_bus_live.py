@@ -29,6 +29,7 @@ from controller.serve import ControllerNode, ControllerSettings
 from controller.zenoh_config import free_endpoint
 from tests.bus_harness import (
     ROOT,
+    START_TIMEOUT_S,
     client,
     collect,
     connect,
@@ -300,17 +301,25 @@ def test_a_diverged_simulation_is_reset_to_standing_and_announced(tmp_path: Path
         state.undeclare()
 
 
-@pytest.mark.parametrize("after_s", [0.3, 1.5])
-def test_sigterm_during_start_up_is_a_clean_stop(tmp_path: Path, after_s: float) -> None:
-    """The studio stops its controller with SIGTERM, possibly before the controller's node is up (it is
-    still importing Pinocchio, MuJoCo and Zenoh, or building the node): that is a clean stop too, exit 0."""
+@pytest.mark.parametrize("when", ["at once", "while importing", "once running"])
+def test_sigterm_at_any_moment_of_start_up_is_a_clean_stop(tmp_path: Path, when: str) -> None:
+    """The studio stops its controller with SIGTERM, possibly before the controller's node is up (Python is
+    still starting, or the controller imports Pinocchio, MuJoCo and Zenoh): a clean stop too, exit 0."""
     log = tmp_path / "controller.log"
-    process = spawn_controller(free_endpoint(), log=log)
+    process = spawn_controller(free_endpoint(), log=log)  # as the studio spawns it (controller/sigterm.py)
     try:
-        time.sleep(after_s)
-        assert process.poll() is None, log.read_text()
+        if when == "while importing":
+            time.sleep(0.3)
+        elif when == "once running":
+            deadline = time.monotonic() + START_TIMEOUT_S
+            while "Ctrl-C stops" not in log.read_text(errors="replace"):
+                assert time.monotonic() < deadline and process.poll() is None, log.read_text()
+                time.sleep(0.05)
         code = stop_controller(process)
-        assert code == 0, f"controller exit code {code}; log:\n{log.read_text()[-3000:]}"
+        text = log.read_text(errors="replace")
+        assert code == 0, f"controller exit code {code}; log:\n{text[-3000:]}"
+        if when == "at once":
+            assert "stopped during start-up" in text, text
     finally:
         if process.poll() is None:
             process.kill()

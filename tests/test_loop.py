@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -348,7 +349,7 @@ def test_each_snapshot_is_computed_from_the_state_its_tick_controlled(post_next:
         resets.append(ctx.tick)
         ctx.sim.reset()
 
-    options = LoopOptions(nonrt="thread", paced=False, duration_s=0.4, post_next_state=post_next)
+    options = LoopOptions(nonrt="thread", paced=False, duration_s=None, post_next_state=post_next)
     loop = ControlLoop(options, on_tick=hook)
     ctl = loop.assembly.controller
     original = ctl.snapshot
@@ -357,12 +358,20 @@ def test_each_snapshot_is_computed_from_the_state_its_tick_controlled(post_next:
         computed.append((tick, q.copy()))
         return original(q, tick, method)
 
+    def until(condition: Callable[[], bool], what: str) -> None:
+        deadline = (
+            time.monotonic() + 60.0
+        )  # the counts, not the time, make the test: a loaded machine is slow
+        while not condition():
+            assert time.monotonic() < deadline, f"timed out waiting for {what}"
+            time.sleep(0.01)
+
     ctl.snapshot = snapshot  # type: ignore[method-assign]  # the non-RT thread calls this one
     with loop:
-        time.sleep(0.1)
+        until(lambda: len(computed) > 10, "10 snapshots before the reset")
         loop.commands.put(reset)
-        assert loop.wait()
-    newest = {tick: q for tick, q in computed if 0 < tick < 400}  # the last one computed for each tick
+        until(lambda: bool(resets) and sum(t > resets[0] for t, _ in list(computed)) > 10, "10 after it")
+    newest = {tick: q for tick, q in computed if 0 < tick and tick in seen}  # the last one computed per tick
     assert len(newest) > 20 and len(resets) == 1
     if post_next:
         newest.pop(resets[0], None)

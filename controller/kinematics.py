@@ -36,13 +36,11 @@ class Kinematics:
         self.v: Array = np.zeros(model.nv)
         self.h: Array = np.zeros(model.nv)  # b + g [N, N·m] (n,)
         self._a0 = np.zeros(model.nv)
-        self._motion_cache: dict[int, tuple[Array, Array]] = {}
 
     # ---- RT level -------------------------------------------------------------------------------
     def update_motion(self, q: Array, v: Array) -> None:
         """Compute h = b + g, placements, velocities and drift accelerations (q̈ = 0) at (q, v)."""
         self.q, self.v = q, v
-        self._motion_cache.clear()
         model, data = self.model, self.data
         self.h = pin.nonLinearEffects(model, data, q, v).copy()
         # RNEA leaves data.a biased by gravity: recompute the kinematics with q̈ = 0 afterwards.
@@ -65,26 +63,15 @@ class Kinematics:
         """World placement of a frame."""
         return self.data.oMf[frame_id]
 
-    def frame_velocity(self, frame_id: int) -> Array:
-        """[linear; angular] velocity of the frame origin in world-aligned axes [m/s, rad/s] (6,)."""
-        return self.frame_motion(frame_id)[0]
-
-    def frame_drift(self, frame_id: int) -> Array:
-        """Classical acceleration at q̈ = 0 in world-aligned axes: J̇ q̇ of the LWA Jacobian (6,)."""
-        return self.frame_motion(frame_id)[1]
-
     def frame_motion(self, frame_id: int) -> tuple[Array, Array]:
-        """Velocity and drift of a frame (:meth:`frame_velocity`, :meth:`frame_drift`), computed once per
-        tick (a position and an orientation task on the same frame share them)."""
-        cached = self._motion_cache.get(frame_id)
-        if cached is None:
-            model, data = self.model, self.data
-            cached = (
-                pin.getFrameVelocity(model, data, frame_id, LWA).vector,
-                pin.getFrameClassicalAcceleration(model, data, frame_id, LWA).vector,
-            )
-            self._motion_cache[frame_id] = cached
-        return cached
+        """A frame's [linear; angular] velocity in world-aligned axes [m/s, rad/s] (6,) and its classical
+        acceleration at q̈ = 0, J̇ q̇ of the LWA Jacobian (6,). ``TaskStack`` reads it once per frame and tick,
+        for all the parts on that frame."""
+        model, data = self.model, self.data
+        return (
+            pin.getFrameVelocity(model, data, frame_id, LWA).vector,
+            pin.getFrameClassicalAcceleration(model, data, frame_id, LWA).vector,
+        )
 
     def contact_drift(self, frame_id: int) -> Array:
         """Spatial acceleration at q̈ = 0 in the contact frame: J̇_c q̇ of the LOCAL Jacobian (6,)."""

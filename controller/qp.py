@@ -289,11 +289,15 @@ class TaskOrientedQp:
         if not self._initialised or (snap is self._snapshot and not self._weights_changed):
             return
         self._update_matrices(snap)
+        self._load_problem()
+        self._qp.solve()
+
+    def _load_problem(self) -> None:
+        """Hand proxsuite every matrix and the current g, l, u (keeping the preconditioner: see solve)."""
         self._qp.update(
             H=self._h, g=self._g, A=self._a, b=self._b, C=self._c, l=self._l, u=self._u,
             update_preconditioner=False,
         )  # fmt: skip
-        self._qp.solve()
 
     # ---- per-tick -------------------------------------------------------------------------------
     def solve(
@@ -343,9 +347,7 @@ class TaskOrientedQp:
             qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
             self._initialised = True
         elif new_matrices:
-            qp.update(
-                H=self._h, g=g, A=self._a, b=self._b, C=self._c, l=lower, u=upper, update_preconditioner=False
-            )
+            self._load_problem()
         else:
             qp.update(g=g, l=lower, u=upper, update_preconditioner=False)
         qp.solve()

@@ -1,8 +1,9 @@
 """Building blocks of a task: the CoM, a frame's position, a frame's orientation, the joint posture.
 
 A task (``task.py``) is a stack of parts with a row selection (axis mask). Each part gives, from a
-:class:`~controller.kinematics.Kinematics` state, its value x, velocity ẋ = J q̇, drift J̇ q̇, Jacobian J
-and the error x_d − x (the SO(3) log for orientations, design.md §3).
+:class:`~controller.kinematics.Kinematics` state, its value x, its motion block (ẋ = J q̇ and J̇ q̇, from
+which ``TaskStack`` takes the part's rows), Jacobian J and the error x_d − x (the SO(3) log for
+orientations, design.md §3).
 """
 
 from __future__ import annotations
@@ -50,14 +51,6 @@ class Part(ABC):
     @abstractmethod
     def jacobian(self, kin: Kinematics) -> Array:
         """J (dim × n), after :meth:`Kinematics.update_dynamics`."""
-
-    def velocity(self, kin: Kinematics) -> Array:
-        """ẋ = J q̇ (dim,)."""
-        return self.motion(kin)[0][self.motion_row : self.motion_row + self.dim]
-
-    def drift(self, kin: Kinematics) -> Array:
-        """J̇ q̇ (dim,)."""
-        return self.motion(kin)[1][self.motion_row : self.motion_row + self.dim]
 
     def error(self, desired: Array, actual: Array) -> Array:
         """x_d − x (dim,)."""

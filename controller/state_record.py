@@ -23,7 +23,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.assembly import Assembly
-from controller.contacts import cop
 from controller.live import LiveSettings
 from controller.loop_options import LoopContext, TickInfo
 from controller.tasks import Task
@@ -188,8 +187,10 @@ class StateEncoder:
 
     Every float64 field is written by one ``np.concatenate`` of the tick's arrays, in record order (see
     :func:`state_fields`), into a float64 view of the record; the integers, flags and id follow as scalar
-    stores. Rotations become quaternions with MuJoCo's ``mju_mat2Quat``; targets and goals that did not
-    change since the last sample (the same objects) reuse their quaternions.
+    stores. Rotations become quaternions with MuJoCo's ``mju_mat2Quat``, written straight into their place in
+    the record after the concatenation (which copies a placeholder there); a target or goal rotation that is
+    the same object as at the last sample reuses its quaternion. The CoPs are computed in place on views of
+    the wrench block (no temporaries but the "not pressing" mask).
     """
 
     def __init__(self, asm: Assembly, layout: StateLayout, live: LiveSettings) -> None:
@@ -206,17 +207,36 @@ class StateEncoder:
         self._id = layout.offset("last_command_id")
         self._stamp = layout.offset("stamp") // 8
         q0, v0 = layout.offset("q") // 8, layout.offset("v") // 8
-        self._base_quat = slice(q0 + 3, q0 + 7)
-        self._base_vel = slice(v0, v0 + 3)
+        self._base_quat = self._f[q0 + 3 : q0 + 7]
+        self._base_vel = self._f[v0 : v0 + 3]
         self._scalars = np.zeros(7)  # t, stamp, rt_ms, nonrt_ms, lateness_ms, contact_weight, meas_t
         self._meas_t = -math.inf  # [s] sim time of the last measured wrenches
         self._frames = [c.frame for c in asm.contacts]
         self._first_rows = np.asarray([s.start for s in asm.controller.task_slices], dtype=np.intp)
-        self._both = np.zeros(12 * len(asm.contacts))  # predicted then measured wrenches, for one cop()
-        self._xy = np.zeros((2 * len(asm.contacts), 2))  # their CoPs (x, y)
-        self._quats: dict[int, tuple[object, Array]] = {}  # id(rotation) → (rotation, quaternion)
-        self._goals: dict[int, tuple[object, list[Array]]] = {}
-        self._rotational = [[p.rotational for p in t.parts] for t in asm.tasks]
+        self._kp = np.zeros(len(asm.tasks))
+        self._kv = np.zeros(len(asm.tasks))
+        n = len(asm.contacts)
+        both = self._both = np.zeros(12 * n)  # predicted then measured wrenches, for the CoPs
+        self._mx, self._my, self._fz = both[3::6], both[4::6], both[2::6]
+        self._fz_safe = np.zeros(2 * n)
+        self._xy = np.zeros((2 * n, 2))  # their CoPs (x, y)
+        self._cop_x, self._cop_y = self._xy[:, 0], self._xy[:, 1]
+        # one slot per (value source, task, part) in record order: targets, goals, actual values
+        self._rotational: list[bool] = []
+        self._cacheable: list[bool] = []
+        self._quat_view: list[Array] = []  # where a rotational slot's quaternion goes in the record
+        for source, cacheable in (("target", True), ("goal", True), ("actual", False)):
+            for task in asm.tasks:
+                at = layout.offset(f"task.{task.name}.{source}") // 8
+                for part in task.parts:
+                    width = 4 if part.rotational else part.dim
+                    self._rotational.append(part.rotational)
+                    self._cacheable.append(cacheable and part.rotational)
+                    self._quat_view.append(self._f[at : at + width])
+                    at += width
+        self._cached: list[object] = [None] * len(self._rotational)  # the rotation last converted per slot
+        self._cached_quat = [np.zeros(4) for _ in self._rotational]
+        self._placeholder = np.zeros(4)
         total = sum(fd.dtype == "f8" and int(np.prod(fd.shape)) for fd in layout.fields)
         assert total == self._f.size, "float fields must come first and be contiguous"
 
@@ -231,36 +251,51 @@ class StateEncoder:
         sc[4] = info.lateness_ns * 1e-6
         sc[5] = live.contact_weight
         parts: list[Any] = [sc, state.q, state.v, ctl.kin_rt.com(), out.torque]
-        targets, stack, rotational = info.targets, ctl.stack, self._rotational
-        for i, target in enumerate(targets):
-            self._values(i, rotational[i], target.values, parts, cache=True)
-        for i in range(len(targets)):
-            goal = gen.goal(i)
-            cached = self._goals.get(i)
-            if cached is None or cached[0] is not goal:
-                converted: list[Array] = []
-                self._values(i, rotational[i], goal, converted, cache=False)
-                cached = self._goals[i] = (goal, converted)
-            parts += cached[1]
-        for i in range(len(targets)):
-            self._values(i, rotational[i], stack.values(i), parts, cache=False)
+        targets, stack = info.targets, ctl.stack
+        values = [v for t in targets for v in t.values]
+        values += [v for i in range(len(targets)) for v in gen.goal(i)]
+        values += stack.flat_values()
+        rotational, cacheable, cached, cached_quat = (
+            self._rotational,
+            self._cacheable,
+            self._cached,
+            self._cached_quat,
+        )
+        pending: list[tuple[int, Array]] = []
+        placeholder = self._placeholder
+        for j, value in enumerate(values):
+            if not rotational[j]:
+                parts.append(value)
+            elif cached[j] is value:
+                parts.append(cached_quat[j])
+            else:
+                parts.append(placeholder)
+                pending.append((j, value))
         parts += [out.errors, out.reference, out.xdd_opt, out.amendment, live.task_weights]
-        parts += [stack.kp[self._first_rows], stack.kv[self._first_rows]]
+        parts += [
+            stack.kp.take(self._first_rows, out=self._kp),
+            stack.kv.take(self._first_rows, out=self._kv),
+        ]
         if self._frames:
             both, n6 = self._both, out.contact_wrench.size
             both[:n6] = out.contact_wrench
             if not 0.0 <= state.t - self._meas_t < MEAS_PERIOD_S:  # ~25–50 µs: at most 100 times a second
                 both[n6:] = ctx.sim.stacked_wrenches(self._frames)
                 self._meas_t = sc[6] = state.t
-            xy = self._xy
-            xy[:, 0], xy[:, 1] = cop(both.reshape(-1, 6))  # the predicted contacts, then the measured ones
-            parts += [both, xy.ravel(), out.contact_margin]
+            self._cops()
+            parts += [both, self._xy.ravel(), out.contact_margin]
         f = self._f
         np.concatenate(parts, out=f)
-        quat = f[self._base_quat]
+        for j, value in pending:
+            quat = self._quat_view[j]
+            mujoco.mju_mat2Quat(quat, np.ascontiguousarray(value).reshape(9))
+            if cacheable[j]:
+                cached[j] = value
+                cached_quat[j][:] = quat
+        quat = self._base_quat
         quat[0] = state.q[6]  # Pinocchio base quaternion x, y, z, w → MuJoCo w, x, y, z
         quat[1:] = state.q[3:6]
-        mujoco.mju_rotVecQuat(f[self._base_vel], state.v[0:3], quat)  # base linear velocity → world axes
+        mujoco.mju_rotVecQuat(self._base_vel, state.v[0:3], quat)  # base linear velocity → world axes
         i8, i4, u1 = self._i8, self._i4, self._u1
         i8[0] = info.tick
         i8[1] = ctx.late_ticks
@@ -281,24 +316,17 @@ class StateEncoder:
         f[self._stamp] = time.time()
         return buffer.tobytes()
 
-    def _values(
-        self, index: int, rotational: list[bool], values: tuple[Array, ...], parts: list[Any], cache: bool
-    ) -> None:
-        """Append a task's part values to ``parts``, rotations as quaternions (w, x, y, z)."""
-        for k, (is_rotation, value) in enumerate(zip(rotational, values, strict=True)):
-            if not is_rotation:
-                parts.append(value)
-                continue
-            key = (index << 4) | k
-            hit = self._quats.get(key) if cache else None
-            if hit is not None and hit[0] is value:
-                parts.append(hit[1])
-                continue
-            quat = np.empty(4)
-            mujoco.mju_mat2Quat(quat, np.ascontiguousarray(value).reshape(9))
-            if cache:
-                self._quats[key] = (value, quat)
-            parts.append(quat)
+    def _cops(self) -> None:
+        """CoP (x, y) = (−m_y / f_z, m_x / f_z) of the predicted and measured wrenches into ``_xy``; NaN
+        where a contact does not press (f_z ≥ −1e-6 N), as :func:`controller.contacts.cop`."""
+        fz = np.minimum(self._fz, -1e-6, out=self._fz_safe)  # never 0: no division warning
+        x, y = self._cop_x, self._cop_y
+        np.divide(self._my, fz, out=x)
+        np.negative(x, out=x)
+        np.divide(self._mx, fz, out=y)
+        loose = self._fz >= -1e-6
+        if loose.any():
+            self._xy[loose] = np.nan
 
 
 def decode(layout_or_dtype: np.dtype, payload: bytes) -> np.void:

@@ -349,3 +349,48 @@ def test_the_encoded_record_carries_the_tick(assembled: tuple[Assembly, Sim]) ->
         )
         fz, my = out.contact_wrench[6 * j + 2], out.contact_wrench[6 * j + 4]
         assert r[f"contact.{contact.name}.cop_pred"][0] == pytest.approx(-my / fz)
+    # measured values against MuJoCo directly: each orientation task's frame (a site) and the contacts' CoP
+    model, data = sim._model, sim._data
+    for task in asm.tasks:
+        if task.kind == "orientation":
+            site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, task.frame)
+            actual = rotation_from_wxyz(r[f"task.{task.name}.actual"])
+            np.testing.assert_allclose(actual, data.site_xmat[site].reshape(3, 3), atol=1e-9)
+    measured = sim.stacked_wrenches([c.frame for c in asm.contacts]).reshape(-1, 6)
+    for j, contact in enumerate(asm.contacts):
+        fz, mx, my = measured[j, 2], measured[j, 3], measured[j, 4]
+        assert fz < 0.0, "standing: every contact presses"
+        np.testing.assert_allclose(r[f"contact.{contact.name}.cop_meas"], [-my / fz, mx / fz], atol=1e-12)
+    # a new goal (another object) is converted again, the unchanged target quaternion is reused correctly
+    turned = pin.utils.rpyToMatrix(0.1, -0.2, 0.3) @ targets[ori].values[0]
+    gen.set_goal(ori, [turned], state.t)
+    r2 = np.frombuffer(encoder.encode(ctx, info), dtype=layout.dtype, count=1)[0]
+    np.testing.assert_allclose(rotation_from_wxyz(r2[f"task.{asm.tasks[ori].name}.goal"]), turned, atol=1e-12)
+    np.testing.assert_allclose(
+        rotation_from_wxyz(r2[f"task.{asm.tasks[ori].name}.target"]), targets[ori].values[0], atol=1e-12
+    )
+    gen.hold(ctl.hold_targets(state.q, state.v))
+
+
+def test_the_encoded_cop_is_nan_where_a_contact_does_not_press(assembled: tuple[Assembly, Sim]) -> None:
+    asm, sim = assembled
+    state = sim.state()
+    ctl, gen = asm.controller, asm.targets
+    targets = gen.at(state.t)
+    out = ctl.step(state.q, state.v, targets, ctl.snapshot(state.q, 0))
+    out.contact_wrench[2] = 0.0  # the first contact's predicted f_z: exactly zero (no division warning)
+    out.contact_wrench[8] = +5.0  # the second one pulls
+    info = TickInfo(3, state, targets, out, 0, 1000, 0, 0.5)
+    live = LiveSettings([asm.weights.tasks[t.name] for t in asm.tasks], 1.0, ("proposed",), "proposed")
+    layout = StateLayout(state_fields(asm))
+    with np.errstate(all="raise"):
+        r = np.frombuffer(
+            StateEncoder(asm, layout, live).encode(LoopContext(asm, sim, lambda: None), info),
+            dtype=layout.dtype,
+            count=1,
+        )[0]
+    first, second, third = (c.name for c in asm.contacts)
+    assert np.isnan(r[f"contact.{first}.cop_pred"]).all() and np.isnan(r[f"contact.{second}.cop_pred"]).all()
+    w = out.contact_wrench[12:18]
+    np.testing.assert_allclose(r[f"contact.{third}.cop_pred"], [-w[4] / w[2], w[3] / w[2]], atol=1e-15)
+    assert np.isfinite(r[f"contact.{first}.cop_meas"]).all()

@@ -151,9 +151,9 @@ class TaskStack:
             task.kv = float(kv)
             self.kv[rows] = task.kv
 
-    def values(self, index: int) -> tuple[Array, ...]:
-        """Measured part values of task ``index`` at the last :meth:`evaluate`."""
-        return tuple(self._values[index])
+    def flat_values(self) -> list[Array]:
+        """Measured part values of every task at the last :meth:`evaluate`, task by task, part by part."""
+        return [value for values in self._values for value in values]
 
     def hold_targets(self, kin: Kinematics) -> list[TaskTarget]:
         """Targets that hold every task at its current value (at rest)."""

@@ -14,7 +14,7 @@ A rolling :data:`WINDOW_S` of states, sampled every :data:`SAMPLE_S`, redrawn at
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,15 +27,47 @@ WINDOW_S = 8.0  # [s] rolling window
 SAMPLE_S = 0.02  # [s] one plotted sample per 20 ms of sim time
 _PALETTE = ("#e53935", "#1e88e5", "#43a047", "#fb8c00", "#8e24aa", "#00acc1", "#6d4c41", "#3949ab")
 
-Series = Callable[[np.ndarray], np.ndarray]
+
+@dataclass(frozen=True)
+class Field:
+    """A record field, or one entry of an array field, times ``scale``."""
+
+    name: str
+    index: int | None = None
+    scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class Const:
+    """A constant (a bound), drawn dashed."""
+
+    value: float
+
+
+@dataclass(frozen=True)
+class Norm:
+    """‖r[name] − r[minus]‖ (or ‖r[name]‖) per record."""
+
+    name: str
+    minus: str | None = None
+
+
+@dataclass(frozen=True)
+class FrictionUse:
+    """√(f_x² + f_y²) / |f_z| of a contact wrench field (f, m)."""
+
+    wrench: str
+
+
+Source = Field | Const | Norm | FrictionUse
 
 
 @dataclass(frozen=True)
 class Line:
-    """One series: label, a function of the record array (n,) → (n,), colour, dashed (a bound)."""
+    """One series: label, where its values come from, colour, dashed (a bound)."""
 
     label: str
-    values: Series
+    source: Source
     colour: str
     dashed: bool = False
 
@@ -46,63 +78,154 @@ class PlotSpec:
     lines: tuple[Line, ...]
 
 
-class History:
-    """The last :data:`WINDOW_S` of states, one per :data:`SAMPLE_S`, in a preallocated ring."""
+class Columns:
+    """Every non-constant source of the plot table, evaluated over a batch of records at once.
 
-    def __init__(self, dtype: np.dtype) -> None:
+    A record is read as float64 words (the state layout aligns its float fields on 8 bytes): one gather takes
+    every plain field entry (times its scale), one gather and ``np.add.reduceat`` per kind of norm, one
+    gather the friction uses — a dozen numpy calls per batch whatever the number of series. A source whose
+    fields are not word-aligned float64 (the snapshot age, an int) is evaluated by field name instead.
+    """
+
+    def __init__(self, dtype: np.dtype, sources: Sequence[Source]) -> None:
+        self.dtype = dtype
+        self.column: dict[Source, int] = {}
+        for source in sources:
+            if not isinstance(source, Const) and source not in self.column:
+                self.column[source] = len(self.column)
+        self.width = len(self.column)
+        self._n_words = dtype.itemsize // 8
+        plain: tuple[list[int], list[int], list[float]] = ([], [], [])  # columns, words, scales
+        norms: dict[bool, tuple[list[int], list[int], list[int], list[int]]] = {
+            False: ([], [], [], []),  # ‖r[name]‖: columns, words of name, -, first word of each norm
+            True: ([], [], [], []),  # ‖r[name] − r[minus]‖: columns, words of name, words of minus, firsts
+        }
+        friction: tuple[list[int], list[int]] = ([], [])  # columns, words of (f_x, f_y, f_z)
+        self._by_name: list[tuple[int, Source]] = []
+        for source, col in self.column.items():
+            if isinstance(source, Field) and (w := self._words(source.name)) is not None:
+                plain[0].append(col)
+                plain[1].append(w[0 if source.index is None else source.index])
+                plain[2].append(source.scale)
+                continue
+            if isinstance(source, Norm):
+                a = self._words(source.name)
+                minus = [] if source.minus is None else self._words(source.minus)
+                if a is not None and minus is not None:
+                    group = norms[source.minus is not None]
+                    group[0].append(col)
+                    group[3].append(len(group[1]))
+                    group[1].extend(a)
+                    group[2].extend(minus)
+                    continue
+            if isinstance(source, FrictionUse) and (w := self._words(source.wrench)) is not None:
+                friction[0].append(col)
+                friction[1].extend(w[:3])
+                continue
+            self._by_name.append((col, source))
+        self._plain = (np.asarray(plain[0], np.intp), np.asarray(plain[1], np.intp), np.asarray(plain[2]))
+        self._norms = [tuple(np.asarray(v, np.intp) for v in g) for g in norms.values() if g[0]]
+        self._friction = (np.asarray(friction[0], np.intp), np.asarray(friction[1], np.intp))
+
+    def _words(self, name: str) -> list[int] | None:
+        """Word indices of a float64 field on an 8-byte offset; None if it is not one."""
+        fields = self.dtype.fields
+        if fields is None or name not in fields:
+            return None
+        sub, offset = fields[name][:2]
+        if sub.base != np.float64 or offset % 8:
+            return None
+        return list(range(offset // 8, offset // 8 + (int(np.prod(sub.shape)) if sub.shape else 1)))
+
+    def evaluate(self, batch: np.ndarray) -> np.ndarray:
+        """(len(batch), width) values of every column."""
+        b = len(batch)
+        out = np.empty((b, self.width))
+        if b == 0:
+            return out
+        raw = np.ascontiguousarray(batch).view(np.uint8).reshape(b, self.dtype.itemsize)
+        words = raw[:, : 8 * self._n_words].view(np.float64)
+        cols, idx, scale = self._plain
+        if cols.size:
+            out[:, cols] = words[:, idx] * scale
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for cols_n, a, minus, firsts in self._norms:
+                d = words[:, a]
+                if minus.size:
+                    d -= words[:, minus]
+                out[:, cols_n] = np.sqrt(np.add.reduceat(d * d, firsts, axis=1))
+            cols_f, idx_f = self._friction
+            if cols_f.size:
+                w = words[:, idx_f].reshape(b, -1, 3)
+                out[:, cols_f] = np.hypot(w[..., 0], w[..., 1]) / np.abs(w[..., 2])
+            for col, source in self._by_name:
+                out[:, col] = _by_name(batch, source)
+        return out
+
+
+def _by_name(r: np.ndarray, source: Source) -> np.ndarray:
+    """One source over records ``r``, read by field name (any dtype, any offset)."""
+    n = len(r)
+    if isinstance(source, Field):
+        values = np.asarray(r[source.name], dtype=np.float64).reshape(n, -1)
+        return source.scale * values[:, 0 if source.index is None else source.index]
+    if isinstance(source, Norm):
+        d = np.asarray(r[source.name], dtype=np.float64).reshape(n, -1)
+        if source.minus is not None:
+            d = d - np.asarray(r[source.minus], dtype=np.float64).reshape(n, -1)
+        return np.sqrt((d * d).sum(axis=1))
+    if isinstance(source, FrictionUse):
+        w = np.asarray(r[source.wrench], dtype=np.float64).reshape(n, -1)
+        return np.hypot(w[:, 0], w[:, 1]) / np.abs(w[:, 2])
+    return np.full(n, source.value)
+
+
+class History:
+    """The last :data:`WINDOW_S` of states, one per :data:`SAMPLE_S`: their times and column values, in a
+    preallocated ring (the columns of :class:`Columns`, computed once per kept record)."""
+
+    def __init__(self, columns: Columns) -> None:
+        self.columns = columns
         self.capacity = int(WINDOW_S / SAMPLE_S) + 1
-        self._ring = np.zeros(self.capacity, dtype=dtype)
-        self._n = 0  # records written in total
+        self._t = np.zeros(self.capacity)
+        self._values = np.zeros((self.capacity, columns.width))
+        self._n = 0  # records kept in total
         self._last_t = -np.inf
+        self.version = 0  # changes whenever the kept samples do
 
     def clear(self) -> None:
         self._n, self._last_t = 0, -np.inf
+        self.version += 1
 
     def extend(self, records: np.ndarray) -> None:
-        """Append every record at least :data:`SAMPLE_S` after the last kept one."""
-        for record in records:
-            t = float(record["t"])
-            if t < self._last_t:  # time went back (reset): start again
+        """Keep every record at least :data:`SAMPLE_S` after the last kept one; a time that goes back (a
+        reset) starts the window again."""
+        keep: list[int] = []
+        last = self._last_t
+        for i, t in enumerate(np.asarray(records["t"], dtype=np.float64).tolist()):
+            if t < last:  # time went back: drop what was kept, this batch's earlier samples included
                 self.clear()
-            if t - self._last_t >= SAMPLE_S:
-                self._ring[self._n % self.capacity] = record
-                self._n += 1
-                self._last_t = t
+                keep, last = [], -np.inf
+            if t - last >= SAMPLE_S:
+                keep.append(i)
+                last = t
+        self._last_t = last
+        if not keep:
+            return
+        batch = records[keep]
+        rows = (self._n + np.arange(len(keep))) % self.capacity
+        self._t[rows] = batch["t"]
+        self._values[rows] = self.columns.evaluate(batch)
+        self._n += len(keep)
+        self.version += 1
 
-    def ordered(self) -> np.ndarray:
-        """The kept records, oldest first (a copy)."""
+    def ordered(self) -> tuple[np.ndarray, np.ndarray]:
+        """(times (n,), values (n, width)) of the kept records, oldest first."""
         if self._n <= self.capacity:
-            return self._ring[: self._n].copy()
+            return self._t[: self._n], self._values[: self._n]
         start = self._n % self.capacity
-        return np.concatenate([self._ring[start:], self._ring[:start]])
-
-
-def _field(name: str, index: int | None = None, scale: float = 1.0) -> Series:
-    if index is None:
-        return lambda r: scale * r[name]
-    return lambda r: scale * r[name][:, index]
-
-
-def _const(value: float) -> Series:
-    return lambda r: np.full(len(r), value)
-
-
-def _norm(name: str) -> Series:
-    return lambda r: np.linalg.norm(r[name].reshape(len(r), -1), axis=1)
-
-
-def _amendment(task: str) -> Series:
-    return lambda r: np.linalg.norm(
-        (r[f"task.{task}.opt"] - r[f"task.{task}.ref"]).reshape(len(r), -1), axis=1
-    )
-
-
-def _friction(contact: str) -> Series:
-    def use(r: np.ndarray) -> np.ndarray:
-        w = r[f"contact.{contact}.wrench_meas"]
-        return np.hypot(w[:, 0], w[:, 1]) / np.abs(w[:, 2])
-
-    return use
+        order = np.r_[start : self.capacity, 0:start]
+        return self._t[order], self._values[order]
 
 
 def default_joints(config: StudioConfig) -> tuple[str, ...]:
@@ -123,23 +246,26 @@ def plot_specs(config: StudioConfig, joints: Sequence[str]) -> list[PlotSpec]:
                 PlotSpec(
                     f"CoP {name} {c.name} [mm]",
                     (
-                        Line("measured", _field(f"contact.{c.name}.cop_meas", axis, scale=1e3), colour(0)),
-                        Line("predicted", _field(f"contact.{c.name}.cop_pred", axis, scale=1e3), colour(1)),
-                        Line("lower", _const(1e3 * bounds[0]), "#555555", dashed=True),
-                        Line("upper", _const(1e3 * bounds[1]), "#555555", dashed=True),
+                        Line("measured", Field(f"contact.{c.name}.cop_meas", axis, 1e3), colour(0)),
+                        Line("predicted", Field(f"contact.{c.name}.cop_pred", axis, 1e3), colour(1)),
+                        Line("lower", Const(1e3 * bounds[0]), "#555555", dashed=True),
+                        Line("upper", Const(1e3 * bounds[1]), "#555555", dashed=True),
                     ),
                 )
             )
     fz = [
-        Line(c.name, _field(f"contact.{c.name}.wrench_meas", 2), colour(i))
+        Line(c.name, Field(f"contact.{c.name}.wrench_meas", 2), colour(i))
         for i, c in enumerate(config.contacts)
     ]
     for eps in sorted({c.eps for c in config.contacts}):
-        fz.append(Line(f"ε = {eps:g} N", _const(eps), "#555555", dashed=True))
+        fz.append(Line(f"ε = {eps:g} N", Const(eps), "#555555", dashed=True))
     specs.append(PlotSpec("f_z per contact [N] (f_z ≤ ε)", tuple(fz)))
-    friction = [Line(c.name, _friction(c.name), colour(i)) for i, c in enumerate(config.contacts)]
+    friction = [
+        Line(c.name, FrictionUse(f"contact.{c.name}.wrench_meas"), colour(i))
+        for i, c in enumerate(config.contacts)
+    ]
     friction += [
-        Line(f"μ {c.name}", _const(c.mu), colour(i), dashed=True) for i, c in enumerate(config.contacts)
+        Line(f"μ {c.name}", Const(c.mu), colour(i), dashed=True) for i, c in enumerate(config.contacts)
     ]
     specs.append(PlotSpec("friction use √(f_x²+f_y²)/|f_z| vs μ", tuple(friction)))
     torque: list[Line] = []
@@ -147,43 +273,38 @@ def plot_specs(config: StudioConfig, joints: Sequence[str]) -> list[PlotSpec]:
         k = config.joint_names.index(joint)
         limit = float(config.torque_limits[k])
         torque += [
-            Line(joint, _field("tau", k), colour(i)),
-            Line(f"+limit {joint}", _const(limit), colour(i), dashed=True),
-            Line(f"−limit {joint}", _const(-limit), colour(i), dashed=True),
+            Line(joint, Field("tau", k), colour(i)),
+            Line(f"+limit {joint}", Const(limit), colour(i), dashed=True),
+            Line(f"−limit {joint}", Const(-limit), colour(i), dashed=True),
         ]
     specs.append(PlotSpec("joint torque [N·m] vs limits", tuple(torque)))
     tasks = config.tasks
     specs.append(
         PlotSpec(
             "‖ẍ_opt − ẍ*‖ per task (Fig. 9)",
-            tuple(Line(t.name, _amendment(t.name), colour(i)) for i, t in enumerate(tasks)),
+            tuple(
+                Line(t.name, Norm(f"task.{t.name}.opt", f"task.{t.name}.ref"), colour(i))
+                for i, t in enumerate(tasks)
+            ),
         )
     )
     specs.append(
         PlotSpec(
             "task error ‖x_d − x‖ [m, rad]",
-            tuple(Line(t.name, _norm(f"task.{t.name}.error"), colour(i)) for i, t in enumerate(tasks)),
+            tuple(Line(t.name, Norm(f"task.{t.name}.error"), colour(i)) for i, t in enumerate(tasks)),
         )
     )
     specs.append(
         PlotSpec(
             "timing: RT / non-RT [ms], snapshot age [ticks]",
             (
-                Line("RT tick", _field("rt_ms"), colour(0)),
-                Line("non-RT snapshot", _field("nonrt_ms"), colour(1)),
-                Line("snapshot age", _field("age_ticks"), colour(2)),
+                Line("RT tick", Field("rt_ms"), colour(0)),
+                Line("non-RT snapshot", Field("nonrt_ms"), colour(1)),
+                Line("snapshot age", Field("age_ticks"), colour(2)),
             ),
         )
     )
     return specs
-
-
-def finite_columns(x: np.ndarray, ys: Sequence[np.ndarray]) -> tuple[np.ndarray, ...]:
-    """(x, *ys) restricted to the samples where x and every y are finite."""
-    ok = np.isfinite(x)
-    for y in ys:
-        ok &= np.isfinite(y)
-    return (x[ok], *(np.asarray(y, dtype=np.float64)[ok] for y in ys))
 
 
 def _series(line: Line) -> uplot.Series:
@@ -200,7 +321,9 @@ class Plots:
     def __init__(self, server: viser.ViserServer, config: StudioConfig) -> None:
         self.server = server
         self.config = config
-        self.history = History(config.dtype)
+        # every joint's torque is a column, so that choosing another joint needs no new history
+        every = plot_specs(config, config.joint_names)
+        self.history = History(Columns(config.dtype, [ln.source for spec in every for ln in spec.lines]))
         self._folder = server.gui.add_folder("Plots")
         self._joints = default_joints(config)
         with self._folder:
@@ -208,6 +331,7 @@ class Plots:
                 "torque joint", config.joint_names, initial_value=self._joints[0]
             )
         self._handles: list[tuple[PlotSpec, viser.GuiUplotHandle]] = []
+        self._plan: list[tuple[np.ndarray, list[int | float]]] = []  # per plot: its columns, its lines
         self._build()
 
         @self.joint.on_update
@@ -220,7 +344,9 @@ class Plots:
     def _build(self) -> None:
         for _, handle in self._handles:
             handle.remove()
-        self._handles = []
+        self._handles, self._plan = [], []
+        self._drawn = -1  # history version the widgets show
+        column = self.history.columns.column
         with self._folder:
             for spec in plot_specs(self.config, self._joints):
                 empty = tuple(np.zeros(0) for _ in range(len(spec.lines) + 1))
@@ -234,21 +360,36 @@ class Plots:
                     aspect=2.0,
                 )
                 self._handles.append((spec, handle))
+                cols: list[int] = []
+                lines: list[int | float] = []  # an int: that column of the plot's block; a float: a constant
+                for ln in spec.lines:
+                    if isinstance(ln.source, Const):
+                        lines.append(float(ln.source.value))
+                    else:
+                        lines.append(len(cols))
+                        cols.append(column[ln.source])
+                self._plan.append((np.asarray(cols, np.intp), lines))
 
     def update(self) -> None:
-        """Redraw every plot from the history (call on the render loop)."""
+        """Redraw every plot from the history (call on the render loop): per plot one gather of its
+        columns, the samples where any of them is not finite dropped."""
         if self._dirty:
             self._dirty = False
             self._build()
-        records = self.history.ordered()
-        if len(records) == 0:
+        if self.history.version == self._drawn:  # nothing new (paused): the widgets already show it
             return
-        t = np.asarray(records["t"], dtype=np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for spec, handle in self._handles:
-                ys = [np.asarray(line.values(records), dtype=np.float64) for line in spec.lines]
-                handle.data = finite_columns(t, ys)
+        self._drawn = self.history.version
+        t, values = self.history.ordered()
+        if len(t) == 0:
+            return
+        finite = np.isfinite(values)
+        for (_, handle), (cols, lines) in zip(self._handles, self._plan, strict=True):
+            ok = finite[:, cols].all(axis=1)
+            block = values[ok][:, cols].T if not ok.all() else values[:, cols].T
+            tt = t[ok]
+            handle.data = (tt, *(block[k] if isinstance(k, int) else np.full(len(tt), k) for k in lines))
 
     def remove(self) -> None:
         self._folder.remove()
         self._handles = []
+        self._plan = []

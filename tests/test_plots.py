@@ -15,7 +15,7 @@ from controller.config_reply import config_reply
 from controller.sim import Sim
 from controller.state_record import StateLayout, state_fields
 from controller.zenoh_config import free_port
-from server.plots import SAMPLE_S, WINDOW_S, Plots
+from server.plots import SAMPLE_S, WINDOW_S, Columns, Plots, plot_specs
 from server.studio_config import StudioConfig, parse_config
 
 
@@ -162,3 +162,18 @@ def test_the_window_rolls_and_a_reset_starts_it_again(
         _check(plots, config, _kept(again))
     finally:
         plots.remove()
+
+
+def test_a_layout_without_aligned_floats_gives_the_same_columns(config: StudioConfig) -> None:
+    """A client's layout need not align its floats: such sources are read by name, with the same values."""
+    sources = [ln.source for spec in plot_specs(config, config.joint_names) for ln in spec.lines]
+    records = _records(config, 200, seed=4)
+    names = records.dtype.names or ()
+    packed_dtype = np.dtype([("pad", "u1")] + [(n, records.dtype[n]) for n in names], align=False)
+    packed = np.zeros(len(records), dtype=packed_dtype)
+    for n in names:
+        packed[n] = records[n]
+    aligned, unaligned = Columns(config.dtype, sources), Columns(packed_dtype, sources)
+    assert not unaligned._plain[0].size and len(unaligned._by_name) == unaligned.width  # all by name
+    want, got = aligned.evaluate(records), unaligned.evaluate(packed)
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13, equal_nan=True)

@@ -61,6 +61,7 @@ class ControlLoop:
         self.commands: queue.SimpleQueue[Command] = queue.SimpleQueue()
         self.ring = TickRing(options.ring_ticks)
         self._status: LoopStatus | None = None  # replaced (never mutated) by the RT thread
+        self._cpu_mark = -1  # the RT thread's CPU time at the last status [ns] (-1: not started)
         self._stop = threading.Event()
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
@@ -206,6 +207,7 @@ class ControlLoop:
             pacer.start()
             origin = pacer.origin_ns
         window_start = origin
+        self._cpu_mark = time.thread_time_ns()
         try:
             while tick < n_max and not stop.is_set():
                 due = pacer.wait(fetcher) if pacer is not None else clock()
@@ -279,6 +281,9 @@ class ControlLoop:
     def _publish_status(
         self, window: int, origin: int, now: int, window_ns: int, late: int, pacer: Pacer | None, qp_fail: int
     ) -> None:
+        cpu = time.thread_time_ns()  # CPU time of this thread: the status is published on the RT thread
+        share = (cpu - self._cpu_mark) / window_ns if window_ns > 0 and self._cpu_mark >= 0 else math.nan
+        self._cpu_mark = cpu
         self._status = window_status(
             self.ring,
             window,
@@ -290,6 +295,7 @@ class ControlLoop:
             qp_failures=qp_fail,
             rejected_commands=self._rejected,
             last_rejection=self._last_rejection,
+            rt_cpu_share=share,
         )
 
 

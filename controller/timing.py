@@ -15,6 +15,7 @@ Definitions (design.md §6, issue 3):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -115,6 +116,10 @@ class LoopStatus:
         qp_failures: Ticks whose QP did not solve, since start.
         rejected_commands: Commands that raised a WbcError, since start.
         last_rejection: The message of the last rejected command ("" if none).
+        rt_cpu_share: CPU time the RT thread got over the window / the window's wall time [-] (NaN: not
+            measured). A busy-waiting RT thread on a vCPU of its own is near 1; well below, the OS gave its
+            CPU to others — Linux's autogroup scheduling shares the CPU equally between sessions whatever
+            the nice values (README, "Web studio").
     """
 
     ticks: int
@@ -134,6 +139,7 @@ class LoopStatus:
     qp_failures: int
     rejected_commands: int = 0
     last_rejection: str = ""
+    rt_cpu_share: float = math.nan
 
     @property
     def real_time_factor(self) -> float:
@@ -148,7 +154,8 @@ class LoopStatus:
             f"(total {self.late_total}, {late_pct:.3f} %)  "
             f"RT p50 {self.rt_p50_ms:.3f} p99 {self.rt_p99_ms:.3f} ms  tick p99 {self.tick_p99_ms:.3f} ms  "
             f"age p50 {self.age_p50:.0f} p99 {self.age_p99:.0f}  non-RT p50 {self.nonrt_p50_ms:.3f} ms  "
-            f"rtf {self.real_time_factor:.3f}  resyncs {self.resyncs}"
+            f"rtf {self.real_time_factor:.3f}  resyncs {self.resyncs}  RT thread on CPU "
+            f"{100.0 * self.rt_cpu_share:.0f} %"
         )
 
 
@@ -164,6 +171,7 @@ def window_status(
     qp_failures: int,
     rejected_commands: int,
     last_rejection: str,
+    rt_cpu_share: float = math.nan,
 ) -> LoopStatus:
     """Summarise the last ``window`` ticks of ``ring`` (called by the RT thread, ~50 µs)."""
     w = ring.last(window)
@@ -186,4 +194,5 @@ def window_status(
         qp_failures=qp_failures,
         rejected_commands=rejected_commands,
         last_rejection=last_rejection,
+        rt_cpu_share=rt_cpu_share,
     )

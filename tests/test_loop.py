@@ -189,6 +189,9 @@ def test_slow_nonrt_side_ages_the_snapshot_while_the_rt_rate_and_the_robot_hold(
     # real-time factor would also measure the machine's load, which is not this test's business).
     assert np.median(ring["tick_ns"][500:]) < 0.25 * SLOW_NONRT_S * 1e9
     assert status.qp_failures == 0
+    # the busy-waiting RT thread's CPU time over its last window: the units and the wiring (the value
+    # itself depends on what else the machine runs), and the status line says it
+    assert 0.2 < status.rt_cpu_share <= 1.05 and "RT thread on CPU" in status.line()
     drift = np.linalg.norm(np.array(com) - com[0], axis=1)
     assert drift.max() < STAND_TOL_M  # still standing, holding its CoM within 5 mm with a ~20-tick snapshot
 

@@ -28,7 +28,7 @@ from controller.machine import LoadMeter
 from controller.nonrt import NonRtThread
 from controller.nonrt_process import NonRtProcess
 from controller.pacing import Pacer
-from controller.scheduling import pin, prioritise, split_cpus
+from controller.scheduling import pin, prioritise, set_timer_slack, split_cpus
 from controller.sim import Sim
 from controller.timing import LoopStatus, TickRing, window_status
 from controller.wbc import WholeBodyController
@@ -74,7 +74,8 @@ class ControlLoop:
         #: Shared-memory segments of the non-RT worker process (empty with a thread), unlinked at stop.
         self.shared_segments: tuple[str, ...] = ()
         #: Scheduling of the RT thread as obtained ("normal" unless rt_priority/rt_nice were granted).
-        self.rt_policy = "normal"
+        self._rt_policy = "normal"
+        self.timer_slack = ""  # what the RT thread obtained (set by it when it starts)
         #: Scheduling of the non-RT thread/worker as obtained.
         self.nonrt_policy = "normal"
 
@@ -107,11 +108,16 @@ class ControlLoop:
         self._thread.start()
         self._schedule()
 
+    @property
+    def rt_policy(self) -> str:
+        """The RT thread's scheduling as obtained: policy/nice, CPU pinning, timer slack (or why not)."""
+        return ", ".join(p for p in (self._rt_policy, self.timer_slack) if p)
+
     def _schedule(self) -> None:
         """Apply the requested priorities and CPU pinning (best effort unless ``require_priority``)."""
         o, thread, nonrt = self.options, self._thread, self._nonrt
         assert thread is not None and thread.native_id is not None and nonrt is not None
-        self.rt_policy, error = prioritise(thread.native_id, o.rt_priority, o.rt_nice)
+        self._rt_policy, error = prioritise(thread.native_id, o.rt_priority, o.rt_nice)
         nonrt_notes = [nonrt.nice_note or (f"nice {o.nonrt_nice}" if o.nonrt_nice else "")]
         if o.pin_cpus:
             split = split_cpus()
@@ -119,7 +125,7 @@ class ControlLoop:
                 nonrt_notes.append("not pinned: fewer than 2 CPUs")
             else:
                 rt_cpus, nonrt_cpus = split
-                self.rt_policy += ", " + (pin(thread.native_id, rt_cpus) or f"CPU {sorted(rt_cpus)}")
+                self._rt_policy += ", " + (pin(thread.native_id, rt_cpus) or f"CPU {sorted(rt_cpus)}")
                 nonrt_notes.append(pin(nonrt.native_id, nonrt_cpus) or f"CPUs {sorted(nonrt_cpus)}")
         self.nonrt_policy = ", ".join(n for n in nonrt_notes if n) or "normal"
         if error and o.require_priority:
@@ -184,6 +190,8 @@ class ControlLoop:
 
     def _run(self, first: DynamicsSnapshot) -> None:
         o, ctx, ring, sim = self.options, self.context, self.ring, self.sim
+        if o.rt_timer_slack_ns is not None:  # prctl sets the calling thread's slack: it must run here
+            self.timer_slack = set_timer_slack(o.rt_timer_slack_ns) or f"timer slack {o.rt_timer_slack_ns} ns"
         ctl, gen, nonrt, hook = self.assembly.controller, self.assembly.targets, self._nonrt, self.on_tick
         slack = self.on_slack
         assert nonrt is not None

@@ -58,6 +58,8 @@ class LoopOptions:
             (None keeps the interpreter's, 5 ms by default).
         resync_s: Paced: re-sync when behind schedule by more than this [s] (0.1 s: design.md §6).
         spin_s: Paced: busy-wait this long before each due time instead of sleeping [s].
+        rt_timer_slack_ns: The RT thread's timer slack [ns] (Linux): 1 makes its ``time.sleep(0)`` busy-wait
+            a real one (~7 µs a turn, on the CPU) instead of 50 µs naps; None keeps the OS default (50 µs).
         nonrt_delay_s: Extra sleep after each snapshot computation [s], to emulate a slower non-RT side.
         rt_priority: SCHED_FIFO priority of the RT thread (1–99; Linux, needs CAP_SYS_NICE); None keeps
             the normal time-sharing policy.
@@ -112,6 +114,7 @@ class LoopOptions:
     switch_interval_s: float | None = None
     resync_s: float = 2e-3
     spin_s: float = 1e-3
+    rt_timer_slack_ns: int | None = 1
     nonrt_delay_s: float = 0.0
     rt_priority: int | None = None
     rt_nice: int = -20
@@ -135,6 +138,8 @@ class LoopOptions:
             raise LoopError(f"unknown non-RT kind {self.nonrt!r}; kinds are: {', '.join(NONRT_KINDS)}")
         if self.duration_s is not None and not (self.duration_s > 0 and math.isfinite(self.duration_s)):
             raise LoopError(f"duration must be a positive number of seconds or None, got {self.duration_s}")
+        if self.rt_timer_slack_ns is not None and not 1 <= self.rt_timer_slack_ns <= 10_000_000:
+            raise LoopError(f"RT timer slack must be 1 ns … 10 ms or None, got {self.rt_timer_slack_ns}")
         if self.switch_interval_s is not None and not self.switch_interval_s > 0:
             raise LoopError(f"switch interval must be > 0 s or None, got {self.switch_interval_s}")
         if self.switch_interval_s is not None and self.nonrt != "thread":

@@ -6,7 +6,11 @@ unprivileged user (no CAP_SYS_NICE) gets a normal-priority loop that still runs.
 
 from __future__ import annotations
 
+import ctypes
 import os
+import sys
+
+PR_SET_TIMERSLACK = 29  # linux/prctl.h
 
 
 def renice(tid: int, nice: int) -> str:
@@ -61,4 +65,23 @@ def pin(tid: int, cpus: set[int]) -> str:
         os.sched_setaffinity(tid, cpus)
     except (AttributeError, OSError) as exc:
         return f"pinning to CPUs {sorted(cpus)} refused: {exc}"
+    return ""
+
+
+def set_timer_slack(ns: int) -> str:
+    """Set the calling thread's timer slack [ns] (Linux ``prctl(PR_SET_TIMERSLACK)``, no privilege needed).
+
+    The slack is how late the kernel may fire a sleeping thread's timer, 50 µs by default: a
+    ``time.sleep(0)`` then takes ~56 µs off the CPU (measured here), so a loop that "busy-waits" on it
+    actually sleeps ~87 % of its wait in 50 µs naps and may wake late. At 1 ns it returns in ~7 µs and the
+    thread stays on its CPU. Returns "" on success, else why not.
+    """
+    if not sys.platform.startswith("linux"):
+        return f"timer slack not set: {sys.platform} is not Linux"
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(max(1, int(ns))), 0, 0, 0) != 0:
+            return f"timer slack {ns} ns refused: {os.strerror(ctypes.get_errno())}"
+    except (AttributeError, OSError) as exc:
+        return f"timer slack not set: {exc}"
     return ""

@@ -7,6 +7,7 @@ running after ``stop``, and the lock-step runner is deterministic.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import multiprocessing as mp
 import os
@@ -28,6 +29,7 @@ from controller.loop import run_async
 from controller.loop_options import LoopContext, LoopError, LoopOptions, TickInfo
 from controller.nonrt_process import NonRtProcess
 from controller.pacing import Pacer, PacingError
+from controller.scheduling import set_timer_slack
 from controller.sim import Sim
 from controller.source import AssemblySource
 
@@ -150,6 +152,28 @@ def test_loop_options_are_validated() -> None:
         LoopOptions(nonrt="fork").validate()
     with pytest.raises(LoopError, match="only applies to nonrt='thread'"):
         LoopOptions(nonrt="process", switch_interval_s=1e-4).validate()
+    with pytest.raises(LoopError, match=r"1 ns … 10 ms or None"):
+        LoopOptions(rt_timer_slack_ns=0).validate()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="timer slack is a Linux thread attribute")
+def test_the_timer_slack_is_set_for_the_calling_thread_only() -> None:
+    """Read back with the kernel's own PR_GET_TIMERSLACK, in a fresh thread and in the one that called it."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    PR_GET_TIMERSLACK = 30
+    seen: dict[str, int] = {}
+
+    def in_thread() -> None:
+        seen["before"] = libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
+        assert set_timer_slack(1000) == ""
+        seen["after"] = libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
+
+    main_before = libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
+    thread = threading.Thread(target=in_thread)
+    thread.start()
+    thread.join()
+    assert seen["after"] == 1000 and seen["before"] != 1000
+    assert libc.prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0) == main_before  # the caller's thread only
 
 
 def test_lockstep_runs_are_bit_for_bit_repeatable() -> None:

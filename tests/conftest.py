@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from controller.assembly import Assembly
+from controller.config_reply import config_reply
 from controller.sim import Sim
 from controller.source import AssemblySource
+from controller.state_record import StateLayout, state_fields
+from controller.tasks import TaskTarget
 
 
 @pytest.fixture(scope="module")
@@ -18,3 +23,13 @@ def assembled() -> tuple[Assembly, Sim]:
     asm.targets.clear_motions()
     asm.targets.hold(asm.controller.hold_targets(state.q, state.v))
     return asm, sim
+
+
+def reply_of(asm: Assembly, sim: Sim) -> tuple[dict[str, Any], StateLayout, list[TaskTarget]]:
+    """The config reply of a standing controller (500 Hz state, 1 ms ticks), its state layout and the held
+    targets it reports."""
+    layout = StateLayout(state_fields(asm))
+    state = sim.state()
+    held = asm.controller.hold_targets(state.q, state.v)
+    weights = [asm.weights.tasks[t.name] for t in asm.tasks]
+    return config_reply(asm, held, layout, weights, 1.0, 500.0, 0.001), layout, held

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from controller.assembly import Assembly
 from controller.command_decoding import decode_command
 from controller.commands import CommandBuilder
-from controller.config_reply import catalog, config_reply, presets
+from controller.config_reply import catalog, presets
 from controller.errors import WbcError
 from controller.glide import evaluate, quintic, start_glide
 from controller.live import LiveSettings
@@ -40,6 +40,7 @@ from controller.protocol import (
 from controller.serve import load_settings, merge
 from controller.sim import Sim
 from controller.state_record import StateEncoder, StateLayout, dtype_from_layout, state_fields
+from tests.conftest import reply_of
 
 ROOT = Path(__file__).resolve().parents[1]
 BOX = ((-0.2, -0.2, 0.7), (0.2, 0.2, 1.1))
@@ -253,12 +254,8 @@ def test_stopping_and_restarting_the_motions_is_continuous(assembled: tuple[Asse
 
 
 def test_state_layout_round_trips_through_the_config_description(assembled: tuple[Assembly, Sim]) -> None:
-    asm, sim = assembled
-    layout = StateLayout(state_fields(asm))
-    state = sim.state()
-    held = asm.controller.hold_targets(state.q, state.v)
-    weights = [asm.weights.tasks[t.name] for t in asm.tasks]
-    reply = config_reply(asm, held, layout, weights, 1.0, 500.0, 0.001)
+    asm = assembled[0]
+    reply, layout, held = reply_of(*assembled)
     text = json.dumps(reply, allow_nan=False)
     dtype = dtype_from_layout(json.loads(text)["state_layout"])
     assert dtype == layout.dtype and dtype.itemsize == layout.dtype.itemsize

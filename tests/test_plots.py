@@ -11,22 +11,16 @@ import pytest
 import viser
 
 from controller.assembly import Assembly
-from controller.config_reply import config_reply
 from controller.sim import Sim
-from controller.state_record import StateLayout, state_fields
 from controller.zenoh_config import free_port
 from server.plots import SAMPLE_S, WINDOW_S, Columns, Plots, plot_specs
 from server.studio_config import StudioConfig, parse_config
+from tests.conftest import reply_of
 
 
 @pytest.fixture(scope="module")
 def config(assembled: tuple[Assembly, Sim]) -> StudioConfig:
-    asm, sim = assembled
-    layout = StateLayout(state_fields(asm))
-    state = sim.state()
-    held = asm.controller.hold_targets(state.q, state.v)
-    weights = [asm.weights.tasks[t.name] for t in asm.tasks]
-    return parse_config(json.dumps(config_reply(asm, held, layout, weights, 1.0, 500.0, 0.001)))
+    return parse_config(json.dumps(reply_of(*assembled)[0]))
 
 
 @pytest.fixture(scope="module")

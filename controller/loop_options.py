@@ -59,7 +59,9 @@ class LoopOptions:
         resync_s: Paced: re-sync when behind schedule by more than this [s] (0.1 s: design.md §6).
         spin_s: Paced: busy-wait this long before each due time instead of sleeping [s].
         rt_timer_slack_ns: The RT thread's timer slack [ns] (Linux): 1 makes its ``time.sleep(0)`` busy-wait
-            a real one (~7 µs a turn, on the CPU) instead of 50 µs naps; None keeps the OS default (50 µs).
+            a real one (~7 µs a turn, on the CPU) instead of 50 µs naps; None (the default) keeps the OS's
+            50 µs — measured, 1 ns gave a modest, noisy gain alone and takes ~12 % more of a CPU from
+            everything else, a browser included (docs/performance.md, item 10).
         nonrt_delay_s: Extra sleep after each snapshot computation [s], to emulate a slower non-RT side.
         rt_priority: SCHED_FIFO priority of the RT thread (1–99; Linux, needs CAP_SYS_NICE); None keeps
             the normal time-sharing policy.
@@ -114,7 +116,7 @@ class LoopOptions:
     switch_interval_s: float | None = None
     resync_s: float = 2e-3
     spin_s: float = 1e-3
-    rt_timer_slack_ns: int | None = 1
+    rt_timer_slack_ns: int | None = None
     nonrt_delay_s: float = 0.0
     rt_priority: int | None = None
     rt_nice: int = -20

@@ -3,10 +3,11 @@
 Tick k is due at s_k = t₀ + k·Δt. :meth:`Pacer.wait` sleeps until ``spin`` before the next due time, then
 busy-waits on ``time.sleep(0)``, which releases the GIL on every turn. A turn is only a busy one when the
 thread's timer slack is small: at Linux's default 50 µs, ``sleep(0)`` is a ~56 µs nap off the CPU (measured:
-a thread spinning on it alone ran 13 % of the time), so the control loop sets its RT thread's slack to 1 ns
-(``LoopOptions.rt_timer_slack_ns``; ~7 µs a turn, on the CPU). On this VM an idle vCPU costs the next tick
-dearly (measured: ticks 40 % slower and 10–20 % of them late when sleeping between ticks, < 1 % late when
-busy-waiting), so the loop's default is to spin through the whole slack. A tick that is behind its
+a thread spinning on it alone ran 13 % of the time); ``LoopOptions.rt_timer_slack_ns = 1`` sets the RT
+thread's slack to 1 ns (~7 µs a turn, on the CPU; not the default, docs/performance.md item 10). On this
+VM an idle vCPU costs the next tick dearly (measured: ticks 40 % slower and 10–20 % of them late when
+sleeping between ticks, < 1 % late when busy-waiting), so the loop's default is to spin through the
+whole slack. A tick that is behind its
 schedule by less than ``resync`` starts at once, so the loop catches up on a short hiccup; behind by
 more, the schedule jumps to *now* (t₀ moves, the missed slots are dropped and counted), so the loop
 never runs a long burst of back-to-back ticks after a stall (design.md §6). The tick that re-syncs is

@@ -395,9 +395,11 @@ def test_each_snapshot_is_computed_from_the_state_its_tick_controlled(post_next:
 
     ctl.snapshot = snapshot  # type: ignore[method-assign]  # the non-RT thread calls this one
     with loop:
-        until(lambda: len(computed) > 10, "10 snapshots before the reset")
+        # 16 + 16 snapshots: > 20 distinct ticks below even if a few ticks were computed twice (tick 0, a
+        # re-post) — with 11 + 11 a run once had exactly 20
+        until(lambda: len(computed) > 15, "16 snapshots before the reset")
         loop.commands.put(reset)
-        until(lambda: bool(resets) and sum(t > resets[0] for t, _ in list(computed)) > 10, "10 after it")
+        until(lambda: bool(resets) and sum(t > resets[0] for t, _ in list(computed)) > 15, "16 after it")
     newest = {tick: q for tick, q in computed if 0 < tick and tick in seen}  # the last one computed per tick
     assert len(newest) > 20 and len(resets) == 1
     if post_next:

@@ -14,8 +14,9 @@ A rolling :data:`WINDOW_S` of states, sampled every :data:`SAMPLE_S`, redrawn at
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import viser
@@ -81,60 +82,53 @@ class PlotSpec:
 class Columns:
     """Every non-constant source of the plot table, evaluated over a batch of records at once.
 
-    A record is read as float64 words (the state layout aligns its float fields on 8 bytes): one gather takes
-    every plain field entry (times its scale), one gather and ``np.add.reduceat`` per kind of norm, one
-    gather the friction uses — a dozen numpy calls per batch whatever the number of series. A source whose
-    fields are not word-aligned float64 (the snapshot age, an int) is evaluated by field name instead.
+    The fields the sources read are cast, with one structured ``astype``, into a float64 record of their own
+    (so any client layout works: int fields such as the snapshot age, unaligned offsets); read as float64
+    words, one gather then takes every plain field entry (times its scale), one gather and
+    ``np.add.reduceat`` each kind of norm, one gather the friction uses — a dozen numpy calls per batch
+    whatever the number of series.
     """
 
     def __init__(self, dtype: np.dtype, sources: Sequence[Source]) -> None:
-        self.dtype = dtype
         self.column: dict[Source, int] = {}
         for source in sources:
             if not isinstance(source, Const) and source not in self.column:
                 self.column[source] = len(self.column)
         self.width = len(self.column)
-        self._n_words = dtype.itemsize // 8
+        names = list(dict.fromkeys(n for source in self.column for n in _fields_of(source)))
+        fields: Mapping[str, Any] = dtype.fields or {}
+        missing = [n for n in names if n not in fields]
+        if missing:
+            raise ValueError(f"plot fields not in the state layout: {', '.join(missing)}")
+        self._names = names
+        self._floats = np.dtype([(n, np.float64, fields[n][0].shape) for n in names])
         plain: tuple[list[int], list[int], list[float]] = ([], [], [])  # columns, words, scales
         norms: dict[bool, tuple[list[int], list[int], list[int], list[int]]] = {
             False: ([], [], [], []),  # ‖r[name]‖: columns, words of name, -, first word of each norm
             True: ([], [], [], []),  # ‖r[name] − r[minus]‖: columns, words of name, words of minus, firsts
         }
         friction: tuple[list[int], list[int]] = ([], [])  # columns, words of (f_x, f_y, f_z)
-        self._by_name: list[tuple[int, Source]] = []
         for source, col in self.column.items():
-            if isinstance(source, Field) and (w := self._words(source.name)) is not None:
+            if isinstance(source, Field):
                 plain[0].append(col)
-                plain[1].append(w[0 if source.index is None else source.index])
+                plain[1].append(self._words(source.name)[0 if source.index is None else source.index])
                 plain[2].append(source.scale)
-                continue
-            if isinstance(source, Norm):
-                a = self._words(source.name)
-                minus = [] if source.minus is None else self._words(source.minus)
-                if a is not None and minus is not None:
-                    group = norms[source.minus is not None]
-                    group[0].append(col)
-                    group[3].append(len(group[1]))
-                    group[1].extend(a)
-                    group[2].extend(minus)
-                    continue
-            if isinstance(source, FrictionUse) and (w := self._words(source.wrench)) is not None:
+            elif isinstance(source, Norm):
+                group = norms[source.minus is not None]
+                group[0].append(col)
+                group[3].append(len(group[1]))
+                group[1].extend(self._words(source.name))
+                group[2].extend(self._words(source.minus) if source.minus is not None else [])
+            elif isinstance(source, FrictionUse):
                 friction[0].append(col)
-                friction[1].extend(w[:3])
-                continue
-            self._by_name.append((col, source))
+                friction[1].extend(self._words(source.wrench)[:3])
         self._plain = (np.asarray(plain[0], np.intp), np.asarray(plain[1], np.intp), np.asarray(plain[2]))
         self._norms = [tuple(np.asarray(v, np.intp) for v in g) for g in norms.values() if g[0]]
         self._friction = (np.asarray(friction[0], np.intp), np.asarray(friction[1], np.intp))
 
-    def _words(self, name: str) -> list[int] | None:
-        """Word indices of a float64 field on an 8-byte offset; None if it is not one."""
-        fields = self.dtype.fields
-        if fields is None or name not in fields:
-            return None
-        sub, offset = fields[name][:2]
-        if sub.base != np.float64 or offset % 8:
-            return None
+    def _words(self, name: str) -> list[int]:
+        """Word indices of a field in the float64 record."""
+        sub, offset = self._floats.fields[name][:2]  # type: ignore[index]
         return list(range(offset // 8, offset // 8 + (int(np.prod(sub.shape)) if sub.shape else 1)))
 
     def evaluate(self, batch: np.ndarray) -> np.ndarray:
@@ -143,8 +137,7 @@ class Columns:
         out = np.empty((b, self.width))
         if b == 0:
             return out
-        raw = np.ascontiguousarray(batch).view(np.uint8).reshape(b, self.dtype.itemsize)
-        words = raw[:, : 8 * self._n_words].view(np.float64)
+        words = batch[self._names].astype(self._floats).view(np.float64).reshape(b, -1)
         cols, idx, scale = self._plain
         if cols.size:
             out[:, cols] = words[:, idx] * scale
@@ -158,26 +151,17 @@ class Columns:
             if cols_f.size:
                 w = words[:, idx_f].reshape(b, -1, 3)
                 out[:, cols_f] = np.hypot(w[..., 0], w[..., 1]) / np.abs(w[..., 2])
-            for col, source in self._by_name:
-                out[:, col] = _by_name(batch, source)
         return out
 
 
-def _by_name(r: np.ndarray, source: Source) -> np.ndarray:
-    """One source over records ``r``, read by field name (any dtype, any offset)."""
-    n = len(r)
+def _fields_of(source: Source) -> tuple[str, ...]:
     if isinstance(source, Field):
-        values = np.asarray(r[source.name], dtype=np.float64).reshape(n, -1)
-        return source.scale * values[:, 0 if source.index is None else source.index]
+        return (source.name,)
     if isinstance(source, Norm):
-        d = np.asarray(r[source.name], dtype=np.float64).reshape(n, -1)
-        if source.minus is not None:
-            d = d - np.asarray(r[source.minus], dtype=np.float64).reshape(n, -1)
-        return np.sqrt((d * d).sum(axis=1))
+        return (source.name,) if source.minus is None else (source.name, source.minus)
     if isinstance(source, FrictionUse):
-        w = np.asarray(r[source.wrench], dtype=np.float64).reshape(n, -1)
-        return np.hypot(w[:, 0], w[:, 1]) / np.abs(w[:, 2])
-    return np.full(n, source.value)
+        return (source.wrench,)
+    return ()
 
 
 class History:

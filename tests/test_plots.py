@@ -168,6 +168,7 @@ def test_a_layout_without_aligned_floats_gives_the_same_columns(config: StudioCo
     for n in names:
         packed[n] = records[n]
     aligned, unaligned = Columns(config.dtype, sources), Columns(packed_dtype, sources)
-    assert not unaligned._plain[0].size and len(unaligned._by_name) == unaligned.width  # all by name
+    offsets = [packed_dtype.fields[n][1] for n in names if packed_dtype[n].base == np.float64]  # type: ignore[index]
+    assert all(o % 8 for o in offsets)  # every float field of this layout is off an 8-byte boundary
     want, got = aligned.evaluate(records), unaligned.evaluate(packed)
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13, equal_nan=True)

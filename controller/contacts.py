@@ -128,18 +128,25 @@ class PlaneContact:
         )
 
 
-def cop(wrenches: Array) -> tuple[Array, Array]:
+def cop(wrenches: Array, out: Array | None = None) -> tuple[Array, Array]:
     """Centre of pressure (x, y) [m] of contact wrenches (..., 6) in their frame: (−m_y / f_z, m_x / f_z).
 
-    NaN where the contact does not press (f_z ≥ 0): a CoP is only defined under a pushing contact.
+    NaN where the contact does not press (f_z ≥ −1e-6 N): a CoP is only defined under a pushing contact.
+    ``out`` (..., 2), if given, receives (x, y) in place (the state encoder's preallocated block); the
+    returned pair are views of it.
     """
     fz = wrenches[..., 2]
-    pressing = fz < -1e-6
-    safe = np.where(pressing, fz, 1.0)
-    return (
-        np.where(pressing, -wrenches[..., 4] / safe, np.nan),
-        np.where(pressing, wrenches[..., 3] / safe, np.nan),
-    )
+    if out is None:
+        out = np.empty((*fz.shape, 2))
+    x, y = out[..., 0], out[..., 1]
+    safe = np.minimum(fz, -1e-6)  # never 0: no division warning
+    np.divide(wrenches[..., 4], safe, out=x)
+    np.negative(x, out=x)
+    np.divide(wrenches[..., 3], safe, out=y)
+    loose = fz >= -1e-6
+    if loose.any():
+        out[loose] = np.nan
+    return x, y
 
 
 def grasp_map(placements: list[pin.SE3]) -> Array:

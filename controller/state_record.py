@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.assembly import Assembly
+from controller.contacts import cop
 from controller.live import LiveSettings
 from controller.loop_options import LoopContext, TickInfo
 from controller.tasks import Task
@@ -189,8 +190,8 @@ class StateEncoder:
     :func:`state_fields`), into a float64 view of the record; the integers, flags and id follow as scalar
     stores. Rotations become quaternions with MuJoCo's ``mju_mat2Quat``, written straight into their place in
     the record after the concatenation (which copies a placeholder there); a target or goal rotation that is
-    the same object as at the last sample reuses its quaternion. The CoPs are computed in place on views of
-    the wrench block (no temporaries but the "not pressing" mask).
+    the same object as at the last sample reuses its quaternion. The CoPs go into a preallocated block
+    (:func:`~controller.contacts.cop` with ``out``).
     """
 
     def __init__(self, asm: Assembly, layout: StateLayout, live: LiveSettings) -> None:
@@ -216,11 +217,8 @@ class StateEncoder:
         self._kp = np.zeros(len(asm.tasks))
         self._kv = np.zeros(len(asm.tasks))
         n = len(asm.contacts)
-        both = self._both = np.zeros(12 * n)  # predicted then measured wrenches, for the CoPs
-        self._mx, self._my, self._fz = both[3::6], both[4::6], both[2::6]
-        self._fz_safe = np.zeros(2 * n)
+        self._both = np.zeros(12 * n)  # predicted then measured wrenches, for the CoPs
         self._xy = np.zeros((2 * n, 2))  # their CoPs (x, y)
-        self._cop_x, self._cop_y = self._xy[:, 0], self._xy[:, 1]
         # one slot per (value source, task, part) in record order: targets, goals, actual values
         self._rotational: list[bool] = []
         self._cacheable: list[bool] = []
@@ -282,7 +280,7 @@ class StateEncoder:
             if not 0.0 <= state.t - self._meas_t < MEAS_PERIOD_S:  # ~25–50 µs: at most 100 times a second
                 both[n6:] = ctx.sim.stacked_wrenches(self._frames)
                 self._meas_t = sc[6] = state.t
-            self._cops()
+            cop(both.reshape(-1, 6), out=self._xy)  # the predicted contacts, then the measured ones
             parts += [both, self._xy.ravel(), out.contact_margin]
         f = self._f
         np.concatenate(parts, out=f)
@@ -315,18 +313,6 @@ class StateEncoder:
             buffer[self._id : self._id + len(ident)] = np.frombuffer(ident, dtype=np.uint8)
         f[self._stamp] = time.time()
         return buffer.tobytes()
-
-    def _cops(self) -> None:
-        """CoP (x, y) = (−m_y / f_z, m_x / f_z) of the predicted and measured wrenches into ``_xy``; NaN
-        where a contact does not press (f_z ≥ −1e-6 N), as :func:`controller.contacts.cop`."""
-        fz = np.minimum(self._fz, -1e-6, out=self._fz_safe)  # never 0: no division warning
-        x, y = self._cop_x, self._cop_y
-        np.divide(self._my, fz, out=x)
-        np.negative(x, out=x)
-        np.divide(self._mx, fz, out=y)
-        loose = self._fz >= -1e-6
-        if loose.any():
-            self._xy[loose] = np.nan
 
 
 def decode(layout_or_dtype: np.dtype, payload: bytes) -> np.void:

@@ -90,6 +90,6 @@ class Pacer:
             while (now := self._clock()) < due:
                 if idle is not None:
                     idle(due - now)
-                self._sleep(0.0)  # releases the GIL and yields, but keeps this CPU awake
+                self._sleep(0.0)  # releases the GIL; a ~56 µs nap at the default timer slack (docstring)
         self._next = due + self.period_ns
         return due

@@ -28,9 +28,7 @@ class _Step:
     part: Part
     task: int  # task index
     part_index: int  # index of the part within its task
-    full: slice  # rows of this part within the task's full vector
     rows: NDArray[np.intp] | None  # selected rows within this part; None for all of them
-    out: slice  # output rows in the stacked vector
 
 
 class TaskStack:
@@ -47,16 +45,8 @@ class TaskStack:
             for pi, part in enumerate(task.parts):
                 rows = [r - start for r in selected if start <= r < start + part.dim]
                 if rows:
-                    plan.append(
-                        _Step(
-                            part,
-                            ti,
-                            pi,
-                            slice(start, start + part.dim),
-                            None if rows == list(range(part.dim)) else np.asarray(rows, dtype=np.intp),
-                            slice(out, out + len(rows)),
-                        )
-                    )
+                    every = rows == list(range(part.dim))
+                    plan.append(_Step(part, ti, pi, None if every else np.asarray(rows, dtype=np.intp)))
                     out += len(rows)
                 start += part.dim
             bounds.append(out)

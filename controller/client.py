@@ -19,7 +19,7 @@ import zenoh
 
 from controller.errors import WbcError
 from controller.protocol import COMMAND_KINDS, Keys
-from controller.state_record import dtype_from_layout
+from controller.state_record import decode, dtype_from_layout
 
 
 class ClientError(WbcError):
@@ -200,7 +200,7 @@ def echo(
             sample = sub.try_recv()
             if sample is None:
                 continue
-            record = np.frombuffer(sample.payload.to_bytes(), dtype=controller.dtype, count=1)[0]
+            record = decode(controller.dtype, sample.payload.to_bytes())
             out(format_sample(record, chosen))
             printed += 1
     finally:

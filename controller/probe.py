@@ -24,6 +24,7 @@ import numpy as np
 import zenoh
 
 from controller.client import ClientError, Controller
+from controller.state_record import decode
 
 PROBE_COMMANDS = 20  # target commands timed
 COMMAND_SPACING_S = 0.15  # [s] between timed commands
@@ -47,10 +48,6 @@ def _percentiles(values: list[float]) -> dict[str, float | None]:
         return {"p50": None, "p99": None}
     array = np.asarray(values)
     return {"p50": float(np.percentile(array, 50)), "p99": float(np.percentile(array, 99))}
-
-
-def _record(ctl: Controller, payload: bytes) -> np.void:
-    return np.frombuffer(payload, dtype=ctl.dtype, count=1)[0]
 
 
 def _unchanged(ctl: Controller, before: np.void, after: np.void) -> list[str]:
@@ -99,7 +96,7 @@ def measure(
             time.sleep(wait_s)
         while arrivals:
             wall, perf, payload = arrivals.popleft()
-            record = _record(ctl, payload)
+            record = decode(ctl.dtype, payload)
             latencies.append((wall - float(record["stamp"])) * 1e3)
             ident = bytes(record["last_command_id"])
             if ident not in seen:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from controller.state_record import decode
 from server.app import StudioApp, local_studio
 from server.bridge import client_config
 from server.browser import SCENE_CANVAS, SMALL_VIEWPORT, chromium, open_live_page, project
@@ -55,7 +56,7 @@ class StateWatch:
             if sample is None:
                 time.sleep(0.0005)
                 continue
-            record = np.frombuffer(sample.payload.to_bytes(), dtype=self._dtype)[0]
+            record = decode(self._dtype, sample.payload.to_bytes())
             self.newest = record
             self.goals.append((time.monotonic(), float(record["task.com.goal"][2])))
 

@@ -93,7 +93,9 @@ def open_live_page(context: Any, url: str, timeout_ms: float = 120_000) -> Any:
     is alive."""
     page = context.new_page()
     page.goto(url)
-    page.wait_for_selector(SCENE_CANVAS, timeout=timeout_ms)
+    # a locator's wait returns nothing; page.wait_for_selector would also adopt the canvas into the page's
+    # main world, and in a CI run that step never finished within 60 s after the canvas was seen visible
+    page.locator(SCENE_CANVAS).first.wait_for(state="visible", timeout=timeout_ms)
     page.get_by_text("controller alive").first.wait_for(timeout=timeout_ms)
     return page
 

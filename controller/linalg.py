@@ -18,6 +18,7 @@ reduces to (design.md §3).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -62,12 +63,16 @@ def cod(y: Array, rtol: float = DEFAULT_RTOL) -> RankRevealing:
 
     Returns:
         The rank, Y⁺ (n × m), an orthonormal basis of null(Y) (n × (n − r)) and of range(Y) (m × r).
+
+    Raises:
+        WbcError: If ``y`` has a NaN or infinite entry, or LAPACK reports an error.
     """
     m, n = y.shape
     qr, jpvt, tau, _work, info = lapack.dgeqp3(y)
     if info != 0:
         raise WbcError(f"LAPACK dgeqp3 failed with info={info} on a {m}×{n} matrix")
     diag = np.abs(np.diagonal(qr))
+    _require_finite(diag, m, n)
     if diag.size == 0 or diag[0] == 0.0:
         return RankRevealing(0, np.zeros((n, m)), np.eye(n), np.zeros((m, 0)))
     r = int(np.count_nonzero(diag > rtol * diag[0]))
@@ -99,13 +104,15 @@ def cod_symmetric(w: Array, rtol: float = DEFAULT_RTOL) -> RankRevealing:
 
     For symmetric W the row space equals the column space, so the pivoted QR W P = Q R alone reveals
     both: W = Q₁ C Q₁ᵀ with C = Q₁ᵀ W Q₁ (r × r, positive definite), i.e. eq. 16 with V₁ = Q₁, V₂ = Q₂.
-    Then W⁺ = Q₁ C⁻¹ Q₁ᵀ (C inverted by Cholesky) and N_w = Q₂ spans null(W).
+    Then W⁺ = Q₁ C⁻¹ Q₁ᵀ (C inverted by Cholesky) and N_w = Q₂ spans null(W). Raises :class:`WbcError`
+    as :func:`cod` does.
     """
     n = w.shape[0]
     qr, _jpvt, tau, _work, info = lapack.dgeqp3(w)
     if info != 0:
         raise WbcError(f"LAPACK dgeqp3 failed with info={info} on a {n}×{n} matrix")
     diag = np.abs(np.diagonal(qr))
+    _require_finite(diag, n, n)
     if n == 0 or diag[0] == 0.0:
         return RankRevealing(0, np.zeros((n, n)), np.eye(n), np.zeros((n, 0)))
     r = int(np.count_nonzero(diag > rtol * diag[0]))
@@ -120,6 +127,20 @@ def cod_symmetric(w: Array, rtol: float = DEFAULT_RTOL) -> RankRevealing:
     if info != 0:  # C is positive definite by construction; fall back to the general COD if rounding says no
         return cod(w, rtol)
     return RankRevealing(r, q1 @ c_inv_q1t, q_full[:, r:], q1)
+
+
+def _require_finite(r_diagonal: Array, m: int, n: int) -> None:
+    """Raise a clear error when the pivoted R of an m × n matrix has a NaN or infinite diagonal entry.
+
+    Householder QR carries any non-finite input entry into the diagonal of R (the residual norm of its
+    column), so this ~1 µs test on R's diagonal sees every non-finite input; without it NaN input gave a
+    NaN "pseudo-inverse" of some rank and infinite input a LAPACK argument error.
+    """
+    if not math.isfinite(float(r_diagonal.sum())):
+        raise WbcError(
+            f"cannot factor a {m}×{n} matrix with non-finite entries (NaN or inf): the robot state or the "
+            "model it was computed from is not finite"
+        )
 
 
 _EYES: dict[int, Array] = {}
@@ -197,16 +218,23 @@ def spd_inverse(
 
     Returns:
         (inverse, full_rank): the (pseudo-)inverse and whether Cholesky succeeded with a good pivot ratio.
+
+    Raises:
+        WbcError: If ``m`` has a NaN or infinite entry (from the rank-revealing fallback).
     """
     d = m.shape[0]
     if d == 0:
         return np.zeros((0, 0)), True
-    if scale is not None and np.diagonal(m).max() <= rcond * scale:
-        return np.zeros((d, d)), False
+    # The scalar tests run on Python floats: on d ≤ 20 entries that costs ~1 µs against ~5 µs of numpy
+    # reductions (7 calls a snapshot). The sums exclude NaN and inf, which Python's min/max would not.
+    if scale is not None:
+        entries = m.diagonal().tolist()
+        if max(entries) <= rcond * scale and math.isfinite(sum(entries)):
+            return np.zeros((d, d)), False
     c, info = lapack.dpotrf(m, lower=False, clean=False)
     if info == 0:
-        diag = np.diagonal(c)
-        if diag.min() > np.sqrt(rcond) * diag.max():
+        diag = c.diagonal().tolist()
+        if min(diag) > math.sqrt(rcond) * max(diag) and math.isfinite(sum(diag)):
             inv, info = lapack.dpotrs(c, _eye(d), lower=False)
             if info == 0:
                 return inv, True

@@ -12,8 +12,9 @@ import pytest
 
 from controller.contacts import PlaneContact, stacked_rows
 from controller.dynamics import compute_snapshot
+from controller.errors import WbcError
 from controller.kinematics import Kinematics
-from controller.linalg import cod, dc_inverse, svd_rank_revealing
+from controller.linalg import cod, dc_inverse, spd_inverse, svd_rank_revealing
 from controller.model import load_robot
 from controller.qp import TaskOrientedQp
 from controller.tasks import Task, TaskStack, TaskTarget, build_task
@@ -259,6 +260,34 @@ def test_cod_equals_svd_on_rank_deficient_inputs():
         wroot = rng.normal(size=(n, n))
         weight = wroot @ wroot.T + n * np.eye(n)
         np.testing.assert_allclose(dc_inverse(y, weight, "cod"), dc_inverse(y, weight, "svd"), atol=1e-9)
+
+
+def test_spd_inverse_against_numpy():
+    """Λ = (J̃ W J̃ᵀ)⁺ of eq. 12: numpy's inverse when Cholesky is clean, numpy's pseudo-inverse when the matrix
+    is rank deficient, zero for a uniformly tiny one (a blocked task), and never a clean claim on NaN/inf."""
+    rng = np.random.default_rng(11)
+    for d in (1, 3, 6, 12):
+        root = rng.normal(size=(d, d))
+        spd = root @ root.T + 0.1 * np.eye(d)
+        inv, full = spd_inverse(spd, scale=float(np.trace(spd)))
+        assert full
+        np.testing.assert_allclose(inv, np.linalg.inv(spd), rtol=1e-9, atol=1e-12)
+        if d > 1:
+            low = rng.normal(size=(d, d - 1))
+            singular = low @ low.T
+            pinv, full = spd_inverse(singular)
+            assert not full
+            np.testing.assert_allclose(pinv, np.linalg.pinv(singular, rcond=1e-10, hermitian=True), atol=1e-8)
+        tiny, full = spd_inverse(1e-31 * spd, scale=float(np.trace(spd)))
+        assert not full and not tiny.any()
+    for value in (np.nan, np.inf):  # a corrupt state: a clear error, not a LAPACK shape error or a number
+        bad = np.eye(4)
+        bad[2, 2] = value
+        with pytest.raises(WbcError, match="non-finite"):
+            spd_inverse(bad, scale=4.0)
+        with pytest.raises(WbcError, match="non-finite"):
+            cod(bad)
+    assert spd_inverse(np.zeros((0, 0)))[1]
 
 
 @pytest.mark.parametrize("seed", SEEDS)

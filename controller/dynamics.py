@@ -156,15 +156,16 @@ def compute_snapshot(
         jt_all = j_all @ rank_revealing(n_c[6:], decomposition).pinv
     slices = task_slices(tasks)
     maps = priority_maps(
-        [m_all[s] for s in slices],
-        [jt_all[s] for s in slices],
+        m_all,
+        jt_all,
+        slices,
         w,
         [t.is_force for t in tasks],
         decomposition,
         scales=_free_inverse_inertia_traces(j_all, a_inv, slices),
     )
     k = w.shape[0]
-    t_tasks = np.hstack(maps.t_maps) if tasks else np.zeros((k, 0))
+    t_tasks = maps.t_all
 
     # ---- contact wrench distribution (eq. 6, corrected) ----
     jbar_c_t_s = jbar_c[6:].T  # J̄_cᵀ Sᵀ (c × k)

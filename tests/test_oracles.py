@@ -500,3 +500,38 @@ def test_a_task_blocked_by_its_contact_gets_no_torque_and_the_others_stay_exact(
     for i in (0, 2):
         s = snap.task_slices[i]
         np.testing.assert_allclose(task_acceleration(oracle, tasks[i], qdd), xdd[s], atol=TOL)
+
+
+BLOCKED = [
+    ("com", "com", "", ()),
+    ("lsole_pos", "position", "lsole", ()),
+    ("trunk_ori", "orientation", "trunk", ()),
+]
+
+
+@pytest.mark.parametrize(
+    ("spec", "feet_only", "expected"), [(TABLE1, False, 5), (TABLE2, True, 2), (BLOCKED, True, 1)]
+)
+def test_the_oracles_exercise_both_the_stacked_cholesky_and_the_recursion(
+    robot, monkeypatch, spec, feet_only, expected
+):
+    """The priority maps come from one Cholesky of J̃ W J̃ᵀ for the leading tasks that pass the Λ_{i|p}⁻¹ tests
+    and from the recursion after them; the KKT oracles above run on configurations that take each route
+    (Table 1: all five stacked; Table 2: the recursion from lhand on, which conflicts; a task blocked by its
+    contact: from that task on)."""
+    import controller.dynamics as dynamics
+
+    seen: list[int] = []
+    original = dynamics.priority_maps
+
+    def recording(*args, **kwargs):
+        maps = original(*args, **kwargs)
+        seen.append(maps.stacked)
+        return maps
+
+    monkeypatch.setattr(dynamics, "priority_maps", recording)
+    tasks = make_tasks(robot, spec)
+    contacts = make_contacts(robot, ("lsole", "rsole")) if feet_only else make_contacts(robot)
+    for seed in SEEDS:
+        compute_snapshot(Kinematics(robot.pin_model), random_state(robot, seed)[0], tasks, contacts)
+    assert seen == [expected] * len(SEEDS)

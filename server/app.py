@@ -12,6 +12,7 @@ rebuilds: plots cleared, gizmos seeded from the controller's current targets.
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 import threading
@@ -25,8 +26,9 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from controller.errors import WbcError
 from controller.zenoh_config import free_endpoint, free_port
-from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT, Bridge, Poll
+from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT, Bridge, Poll, client_config
 from server.gizmos import TargetGizmos
 from server.panels import Panels
 from server.plots import Plots
@@ -37,6 +39,35 @@ from server.studio_config import StudioConfig
 CAMERA_POSITION = (2.0, -1.8, 1.4)
 CAMERA_LOOK_AT = (0.0, 0.0, 0.75)
 STATUS_EVERY = 8  # status text and widget mirroring every this many frames (5 Hz at 40 Hz)
+_OPEN_TRY_S = 0.5  # [s] each attempt to open the Zenoh session waits this long for the controller
+
+
+class StudioError(WbcError):
+    """The page cannot be served as asked: the port or the host; names the value and what is allowed."""
+
+
+def check_port(port: int) -> int:
+    """``port`` if it is a TCP port (1–65535), else a :class:`StudioError` naming it."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise StudioError(f"port {port} is not a TCP port of the page: allowed 1–65535")
+    return port
+
+
+def check_host(host: str) -> None:
+    """A :class:`StudioError` unless the page can bind ``host`` (an address of this machine).
+
+    Binds a throw-away socket to (host, any port), which sends nothing. Viser itself would retry 1000 ports
+    on an address it cannot bind and then wait forever.
+    """
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as probe:
+            probe.bind(address)
+    except OSError as exc:
+        raise StudioError(
+            f"cannot serve the page on host {host!r} ({exc.strerror or exc}): use 127.0.0.1 (the default) "
+            "or an address of this machine"
+        ) from exc
 
 
 @dataclass(frozen=True)
@@ -58,6 +89,9 @@ class AppOptions:
     robot: str = DEFAULT_ROBOT
     rate_hz: float = 40.0
     plot_every: int = 2
+
+    def __post_init__(self) -> None:
+        check_port(self.port)
 
 
 @dataclass
@@ -89,17 +123,31 @@ class StudioApp:
         self._shown_link = ""
         self.frame_ms: deque[float] = deque(maxlen=400)  # Python time per frame [ms]
         self.frames_total = 0  # frames run since start
+        self.port = options.port  # the port served: viser takes the next free one when it is in use
 
     @property
     def url(self) -> str:
-        return f"http://{self.options.host}:{self.options.port}"
+        return f"http://{self.options.host}:{self.port}"
+
+    @property
+    def port_note(self) -> str:
+        """What to tell the user when the page is not on the port asked for ("" when it is)."""
+        if self.port == self.options.port:
+            return ""
+        return f"port {self.options.port} is in use: serving on {self.port}"
 
     # ---- life cycle --------------------------------------------------------------------------------
     def start(self) -> None:
-        """Serve the page, open the Zenoh session and start the render loop."""
+        """Serve the page, open the Zenoh session and start the render loop.
+
+        Raises:
+            StudioError: If the host is not an address of this machine.
+        """
+        check_host(self.options.host)
         self.server = server = viser.ViserServer(
             host=self.options.host, port=self.options.port, label="WBC Studio", verbose=False
         )
+        self.port = server.get_port()
         server.scene.set_up_direction("+z")
         # no HDRI (fetched from the web, and slow on software WebGL) and no shadows: plain lights
         server.scene.configure_environment_map(hdri=None)
@@ -112,16 +160,18 @@ class StudioApp:
         self._waiting = server.gui.add_markdown(
             f"Waiting for the controller of **{self.options.robot}** at `{self.options.connect}` …"
         )
-        self.bridge.open()
+        client_config(self.options.connect)  # a malformed endpoint is an error here, not in the thread
         self._thread = threading.Thread(target=self._loop, name="studio-render", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop the loop, close the Zenoh session and the server."""
+        """Stop the loop, close the Zenoh session and the server (also after Ctrl-C inside :meth:`start`)."""
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-        self.bridge.close()
+        thread = self._thread
+        if thread is not None and thread.is_alive():
+            thread.join(timeout=5.0 + _OPEN_TRY_S)
+        if thread is None or not thread.is_alive():  # else the render thread closes it when it ends
+            self.bridge.close()
         if self.server is not None:
             self.server.stop()
 
@@ -134,6 +184,16 @@ class StudioApp:
 
     # ---- the render loop ---------------------------------------------------------------------------
     def _loop(self) -> None:
+        try:
+            # the page is served and says it waits; the session opens once the controller answers
+            while not self._stop.is_set() and not self.bridge.open(timeout_s=_OPEN_TRY_S):
+                pass
+            self._render()
+        finally:
+            if self._stop.is_set():  # an attempt that succeeded after stop() looked: close it here
+                self.bridge.close()
+
+    def _render(self) -> None:
         period = 1.0 / self.options.rate_hz
         deadline = time.monotonic()
         frame = 0

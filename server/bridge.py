@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import threading
 import time
 from collections.abc import Mapping
@@ -38,13 +39,15 @@ class BridgeError(WbcError):
     """A bad command or connection parameter on the web side."""
 
 
-def client_config(connect: str) -> zenoh.Config:
-    """A Zenoh client of the controller at ``connect``: no scouting, waits for and reconnects to it."""
+def client_config(connect: str, timeout_s: float | None = None) -> zenoh.Config:
+    """A Zenoh client of the controller at ``connect``: no scouting, reconnects to it after a restart;
+    ``zenoh.open`` waits up to ``timeout_s`` [s] for it (None: forever)."""
     if not connect.startswith(("tcp/", "udp/", "tls/", "quic/", "ws/", "unixsock-stream/")):
         raise BridgeError(f"--connect {connect!r}: expected an endpoint like tcp/127.0.0.1:7447")
+    timeout_ms = -1 if timeout_s is None else max(1, round(timeout_s * 1e3))
     doc = {
         "mode": "client",
-        "connect": {"endpoints": [connect], "timeout_ms": -1, "exit_on_failure": False},
+        "connect": {"endpoints": [connect], "timeout_ms": timeout_ms, "exit_on_failure": False},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
     }
     return zenoh.Config.from_json5(json.dumps(doc))
@@ -98,10 +101,22 @@ class Bridge:
         self._publishers: dict[str, zenoh.Publisher] = {}
 
     # ---- life cycle ------------------------------------------------------------------------------
-    def open(self) -> None:
-        """Open the session (returns at once; the client connects in the background)."""
+    def open(self, timeout_s: float | None = None) -> bool:
+        """Open the session once the controller answers, waiting up to ``timeout_s`` [s] (None: forever).
+
+        Returns:
+            True when open; False when no controller answered in time (call again: nothing is left open).
+            A Zenoh client cannot open without the peer it connects to, and a thread blocked in
+            ``zenoh.open`` cannot be interrupted, so the studio calls this with a short timeout in a loop.
+        """
         zenoh.init_log_from_env_or("error")
-        self._session = s = zenoh.open(client_config(self.connect))
+        config = client_config(self.connect, timeout_s)
+        try:
+            self._session = s = zenoh.open(config)
+        except zenoh.ZError:
+            if timeout_s is None:
+                raise
+            return False
         self._state = s.declare_subscriber(f"{self._prefix}/state", zenoh.handlers.RingChannel(_STATE_RING))
         self._events = s.declare_subscriber(f"{self._prefix}/events", zenoh.handlers.FifoChannel(256))
         self._alive = s.liveliness().declare_subscriber(
@@ -111,6 +126,11 @@ class Bridge:
             self._publishers[kind] = s.declare_publisher(
                 f"{self._prefix}/cmd/{kind}", reliability=zenoh.Reliability.RELIABLE
             )
+        return True
+
+    @property
+    def is_open(self) -> bool:
+        return self._session is not None
 
     def close(self) -> None:
         """Undeclare everything and close the session (a session left open hangs interpreter exit)."""
@@ -155,6 +175,8 @@ class Bridge:
         """Drain every channel once; fetch the config when needed. Call from one thread only."""
         now = time.monotonic() if now is None else now
         link = self._link
+        if self._session is None:  # not open yet: no controller has answered
+            return Poll("waiting", None, self._epoch, np.zeros(0), (), math.inf)
         while (token := self._alive.try_recv()) is not None:
             if token.kind == zenoh.SampleKind.PUT:
                 if not link.alive:

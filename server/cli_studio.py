@@ -23,6 +23,18 @@ DEFAULT_PORT = 8080
 _STOP_WAIT_S = 15.0  # [s] wait after SIGTERM before SIGKILL
 
 
+def port_number(text: str) -> int:
+    """argparse type of ``--port``: a TCP port, 1–65535 (:func:`server.app.check_port`)."""
+    from server.app import StudioError, check_port
+
+    try:
+        return check_port(int(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number: allowed 1–65535") from None
+    except StudioError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_studio_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the bare command (the studio: controller + web)."""
     # own dests: subcommands have options of the same names, and their defaults would win
@@ -35,7 +47,7 @@ def add_studio_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--port",
         dest="studio_port",
-        type=int,
+        type=port_number,
         default=DEFAULT_PORT,
         help="port of the web page (default: 8080)",
     )
@@ -57,7 +69,9 @@ def add_server_parser(sub: argparse._SubParsersAction) -> None:
         "--connect", default=DEFAULT_CONNECT, help=f"controller's Zenoh endpoint (default: {DEFAULT_CONNECT})"
     )
     s.add_argument("--host", default="127.0.0.1", help="interface of the web page (default: 127.0.0.1)")
-    s.add_argument("--port", type=int, default=DEFAULT_PORT, help="port of the web page (default: 8080)")
+    s.add_argument(
+        "--port", type=port_number, default=DEFAULT_PORT, help="port of the web page (default: 8080)"
+    )
     s.add_argument(
         "--robot", default=DEFAULT_ROBOT, help=f"robot name in the keys (default: {DEFAULT_ROBOT})"
     )
@@ -76,6 +90,8 @@ def run_server(args: argparse.Namespace) -> int:
     try:
         app.start()
         print(f"WBC Studio: {app.url} (controller at {args.connect})", flush=True)
+        if app.port_note:
+            print(f"wbc-studio: {app.port_note}", flush=True)
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
@@ -114,6 +130,8 @@ def run_studio(args: argparse.Namespace) -> int:
             f"WBC Studio: {app.url}  (controller pid {child.pid}, {args.studio_scenario}; Ctrl-C stops)",
             flush=True,
         )
+        if app.port_note:
+            print(f"wbc-studio: {app.port_note}", flush=True)
         while child.poll() is None:
             time.sleep(0.25)
         print(f"wbc-studio: the controller exited with code {child.returncode}", file=sys.stderr, flush=True)

@@ -10,7 +10,6 @@ computation-cost benchmark), ``compare`` (one scenario with several methods, ove
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -362,8 +361,6 @@ def main(argv: list[str] | None = None) -> int:
                 return _controller(args)
             except KeyboardInterrupt:
                 print("controller: stopped during start-up", flush=True)
-                global _STOPPED_DURING_START_UP
-                _STOPPED_DURING_START_UP = True
                 return 0
             finally:
                 sigterm.release()
@@ -391,18 +388,5 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-#: Set when a SIGTERM/Ctrl-C stopped ``controller`` before its node started (nothing to clean up then).
-_STOPPED_DURING_START_UP = False
-
-
 if __name__ == "__main__":
-    code = main()
-    if _STOPPED_DURING_START_UP:
-        # Nothing was started (no session, thread or worker), so skip the interpreter's finalization: in one
-        # CI run the process printed the line above and then did not exit within 30 s (cause not pinned
-        # down; 25 + 8 repeats here, some under load, exited in ~3 s). The studio and the tests spawn the
-        # controller as ``python -m controller.cli``, so this covers them.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    sys.exit(code)
+    sys.exit(main())

@@ -139,7 +139,9 @@ def run_studio(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("wbc-studio: stopping", flush=True)
     finally:
-        app.stop()
-        controller_code = stop_process(child)
+        try:
+            app.stop()
+        finally:  # the controller runs in its own session: nothing else would stop it
+            controller_code = stop_process(child)
     print(f"wbc-studio: stopped (controller exit code {controller_code})", flush=True)
     return code

@@ -28,7 +28,7 @@ import viser
 
 from controller.errors import WbcError
 from controller.zenoh_config import free_endpoint, free_port
-from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT, Bridge, Poll, client_config
+from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT, Bridge, Poll
 from server.gizmos import TargetGizmos
 from server.panels import Panels
 from server.plots import Plots
@@ -160,7 +160,6 @@ class StudioApp:
         self._waiting = server.gui.add_markdown(
             f"Waiting for the controller of **{self.options.robot}** at `{self.options.connect}` …"
         )
-        client_config(self.options.connect)  # a malformed endpoint is an error here, not in the thread
         self._thread = threading.Thread(target=self._loop, name="studio-render", daemon=True)
         self._thread.start()
 

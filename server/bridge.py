@@ -39,11 +39,16 @@ class BridgeError(WbcError):
     """A bad command or connection parameter on the web side."""
 
 
+def check_endpoint(connect: str) -> None:
+    """A :class:`BridgeError` unless ``connect`` looks like a Zenoh endpoint (``tcp/HOST:PORT`` …)."""
+    if not connect.startswith(("tcp/", "udp/", "tls/", "quic/", "ws/", "unixsock-stream/")):
+        raise BridgeError(f"--connect {connect!r}: expected an endpoint like tcp/127.0.0.1:7447")
+
+
 def client_config(connect: str, timeout_s: float | None = None) -> zenoh.Config:
     """A Zenoh client of the controller at ``connect``: no scouting, reconnects to it after a restart;
     ``zenoh.open`` waits up to ``timeout_s`` [s] for it (None: forever)."""
-    if not connect.startswith(("tcp/", "udp/", "tls/", "quic/", "ws/", "unixsock-stream/")):
-        raise BridgeError(f"--connect {connect!r}: expected an endpoint like tcp/127.0.0.1:7447")
+    check_endpoint(connect)
     timeout_ms = -1 if timeout_s is None else max(1, round(timeout_s * 1e3))
     doc = {
         "mode": "client",
@@ -89,6 +94,8 @@ class Bridge:
     """Zenoh client session to one robot's controller."""
 
     def __init__(self, robot: str = DEFAULT_ROBOT, connect: str = DEFAULT_CONNECT) -> None:
+        """Raises :class:`BridgeError` for a malformed endpoint (at once, not when the session opens)."""
+        check_endpoint(connect)
         self.robot = robot
         self.connect = connect
         self._prefix = f"wbc/{robot}"
@@ -99,6 +106,7 @@ class Bridge:
         self._ids = itertools.count(1)
         self._send_lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._attempts = 0  # calls of open() so far
 
     # ---- life cycle ------------------------------------------------------------------------------
     def open(self, timeout_s: float | None = None) -> bool:
@@ -109,7 +117,9 @@ class Bridge:
             A Zenoh client cannot open without the peer it connects to, and a thread blocked in
             ``zenoh.open`` cannot be interrupted, so the studio calls this with a short timeout in a loop.
         """
-        zenoh.init_log_from_env_or("error")
+        if self._attempts == 0:
+            zenoh.init_log_from_env_or("error")  # once: the studio retries every 0.5 s until it opens
+        self._attempts += 1
         config = client_config(self.connect, timeout_s)
         try:
             self._session = s = zenoh.open(config)

@@ -357,6 +357,7 @@ def main(argv: list[str] | None = None) -> int:
             from controller import sigterm
 
             sigterm.hold()  # a clean stop from here on, also during the imports (controller/sigterm.py)
+            sigterm.stop_with_parent()  # spawned by the studio: stop when it dies, even by SIGKILL
             try:
                 return _controller(args)
             except KeyboardInterrupt:

@@ -52,6 +52,50 @@ def machine_info() -> dict[str, Any]:
     }
 
 
+@dataclass(frozen=True)
+class ProcessUse:
+    """One process of this machine: pid, age [s], CPU time so far [s] and command line."""
+
+    pid: int
+    age_s: float
+    cpu_s: float
+    command: str
+
+
+def running_controllers() -> list[ProcessUse]:
+    """Every live ``wbc-studio controller`` process of this machine (Linux ``/proc``; elsewhere none).
+
+    Twice a controller orphaned by a killed studio ran on, busy-waiting at nice −20, and starved every run
+    beside it for half an hour; the test suite names them in its header.
+    """
+    found = []
+    tick = os.sysconf("SC_CLK_TCK")
+    try:
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        entries = [e for e in Path("/proc").iterdir() if e.name.isdigit()]
+    except OSError:
+        return []
+    for entry in entries:
+        try:
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        words = [a.decode(errors="replace") for a in argv if a]
+        if stat[0] == "Z" or "controller" not in words:
+            continue
+        launcher = words[: words.index("controller")]  # python -m controller.cli, or the console script
+        program = Path(launcher[0]).name if launcher else ""
+        if not program.startswith(("python", "wbc-studio")):
+            continue  # e.g. `timeout 60 python -m controller.cli controller`: its python child is counted
+        if not any(w == "controller.cli" or w.endswith("wbc-studio") for w in launcher):
+            continue
+        cpu = (int(stat[11]) + int(stat[12])) / tick  # fields 14 and 15: utime, stime [clock ticks]
+        age = uptime - int(stat[19]) / tick  # field 22: start time [clock ticks since boot]
+        found.append(ProcessUse(int(entry.name), age, cpu, " ".join(words)))
+    return sorted(found, key=lambda p: p.pid)
+
+
 def _jiffies() -> tuple[int, int, int]:
     """(busy, steal, total) CPU jiffies of the whole machine since boot (busy excludes steal)."""
     fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:8]]

@@ -8,10 +8,29 @@ import pytest
 
 from controller.assembly import Assembly
 from controller.config_reply import config_reply
+from controller.machine import running_controllers
 from controller.sim import Sim
 from controller.source import AssemblySource
 from controller.state_record import StateLayout, state_fields
 from controller.tasks import TaskTarget
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    """Name the controllers already running beside this run: each busy-waits on a vCPU (an orphaned one
+    starved two CI runs of the start-up tests until they timed out)."""
+    return [
+        f"warning: controller pid {c.pid} already runs ({c.age_s:.0f} s old, {c.cpu_s:.0f} s of CPU): "
+        + c.command
+        for c in running_controllers()
+    ]
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
+    """Keep each phase's report on the item (``item.report_call`` …) for fixtures that diagnose a failure."""
+    report = yield
+    setattr(item, f"report_{report.when}", report)
+    return report
 
 
 @pytest.fixture(scope="module")

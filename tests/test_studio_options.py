@@ -5,6 +5,8 @@ in use is reported as the port actually served. A real viser server on loopback;
 
 from __future__ import annotations
 
+import os
+import re
 import signal
 import socket
 import subprocess
@@ -17,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from controller.machine import running_controllers
 from controller.zenoh_config import free_endpoint, free_port
 from server.app import AppOptions, StudioApp, StudioError
 
@@ -117,3 +120,52 @@ def test_the_command_line_refuses_a_bad_port_before_starting_anything() -> None:
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert "99999" in done.stderr and "1–65535" in done.stderr, done.stderr
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (Linux /proc)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux: /proc, PR_SET_PDEATHSIG")
+def test_a_killed_studio_does_not_leave_its_controller_running() -> None:
+    """Bare ``wbc-studio`` starts its controller in a session of its own, so nothing else would stop it: a
+    studio killed with SIGKILL (no ``finally`` runs) must still take its running controller with it."""
+    port, endpoint = free_port(), free_endpoint()
+    command = [sys.executable, "-m", "controller.cli", "--port", str(port), "--listen", endpoint]
+    studio = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    controller = -1
+    try:
+        assert studio.stdout is not None
+        lines: list[str] = []
+        deadline = time.monotonic() + 120.0
+        while not (found := re.search(r"controller pid (\d+)", lines[-1] if lines else "")):
+            assert time.monotonic() < deadline and studio.poll() is None, f"no controller pid: {lines}"
+            lines.append(studio.stdout.readline())
+        controller = int(found[1])
+        host, listen_port = endpoint.removeprefix("tcp/").rsplit(":", 1)
+        while True:  # until the controller listens: it runs, its start-up is over
+            assert time.monotonic() < deadline and _running(controller), "the controller did not listen"
+            try:
+                socket.create_connection((host, int(listen_port)), timeout=1.0).close()
+                break
+            except OSError:
+                time.sleep(0.2)
+        assert controller in [c.pid for c in running_controllers()]  # the census the suite's header prints
+        studio.kill()
+        studio.wait(timeout=10)
+        deadline = time.monotonic() + 30.0
+        while _running(controller):
+            assert time.monotonic() < deadline, f"controller {controller} runs 30 s after its studio died"
+            time.sleep(0.2)
+        assert controller not in [c.pid for c in running_controllers()]
+    finally:
+        if studio.poll() is None:
+            studio.kill()
+            studio.wait()
+        if controller > 0 and _running(controller):
+            os.kill(controller, signal.SIGKILL)

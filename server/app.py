@@ -27,6 +27,7 @@ import numpy as np
 import viser
 
 from controller.errors import WbcError
+from controller.sigterm import popen_holding_sigterm
 from controller.zenoh_config import free_endpoint, free_port
 from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT, Bridge, Poll
 from server.gizmos import TargetGizmos
@@ -304,7 +305,9 @@ def local_studio() -> Iterator[tuple[StudioApp, str]]:
     endpoint = free_endpoint()
     root = Path(__file__).resolve().parents[1]
     command = [sys.executable, "-m", "controller.cli", "controller", "--listen", endpoint]
-    controller = subprocess.Popen(command, cwd=root, stdout=subprocess.DEVNULL)
+    # its own session, as `wbc-studio` starts it (Linux autogroups: see tests/test_web.py's Controller); it
+    # stops with this process (controller/sigterm.py)
+    controller = popen_holding_sigterm(command, cwd=root, stdout=subprocess.DEVNULL, start_new_session=True)
     app = StudioApp(AppOptions(port=free_port(), connect=endpoint))
     try:
         app.start()

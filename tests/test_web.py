@@ -26,6 +26,8 @@ import numpy as np
 import pytest
 import zenoh
 
+from controller.machine import LoadMeter, running_controllers
+from controller.sigterm import popen_holding_sigterm
 from controller.zenoh_config import free_endpoint, free_port
 from server.app import AppOptions, StudioApp
 from server.browser import (
@@ -120,7 +122,13 @@ class Controller:
 
     def start(self) -> None:
         command = [sys.executable, "-m", "controller.cli", "controller", "--listen", self.endpoint]
-        self.process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        # a session of its own, as `wbc-studio` starts it: in this process's session (one Linux autogroup) its
+        # RT thread, busy-waiting at nice −20, starved the studio and playwright here (render loop 2–7 Hz,
+        # a locator query up to 23 s), and a CI run on a slower host timed out five tests. It stops with
+        # this process (controller/sigterm.py), so a killed test run leaves no controller behind.
+        self.process = popen_holding_sigterm(
+            command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        )
 
     def kill(self) -> None:
         assert self.process is not None
@@ -177,6 +185,41 @@ def studio(controller: Controller, probe: Probe) -> Iterator[StudioApp]:
 @pytest.fixture(scope="module")
 def page(browser: Any, studio: StudioApp) -> Any:
     return open_live_page(browser, studio.url, timeout_ms=60_000)
+
+
+@pytest.fixture(autouse=True)
+def diagnose_a_failure(request: pytest.FixtureRequest) -> Iterator[None]:
+    """After a failed test, print what the machine, the studio and the page were doing (pytest shows it
+    under the failure, so a CI log says whether the host was starved, the studio slow or the page stuck)."""
+    yield
+    report = getattr(request.node, "report_call", None)
+    if report is None or not report.failed:
+        return
+    meter = LoadMeter()
+    meter.start()
+    time.sleep(1.0)
+    meter.stop()
+    lines = [
+        f"machine: load {os.getloadavg()[0]:.1f}, {meter.busy_cores:.2f} cores busy and "
+        f"{meter.steal_cores:.2f} stolen over 1 s",
+        *(f"controller pid {c.pid}: {c.age_s:.0f} s old, {c.cpu_s:.0f} s CPU" for c in running_controllers()),
+    ]
+    if "studio" in request.fixturenames:
+        app: StudioApp = request.getfixturevalue("studio")
+        frame_ms = np.asarray(app.frame_ms) if app.frame_ms else np.full(1, np.nan)
+        lines.append(
+            f"studio: link {app.link}, render {app.render_hz():.1f} Hz, {app.frames_total} frames, Python "
+            f"per frame p50 {np.percentile(frame_ms, 50):.1f} / max {frame_ms.max():.1f} ms"
+        )
+    if "page" in request.fixturenames:
+        page = request.getfixturevalue("page")
+        start = time.monotonic()
+        try:
+            page.wait_for_function("() => true", timeout=20_000)
+            lines.append(f"page: a script ran after {time.monotonic() - start:.2f} s")
+        except Exception as exc:  # the diagnosis must not raise in its turn
+            lines.append(f"page: no script ran within 20 s ({type(exc).__name__})")
+    print("\n".join(["diagnosis of the failure:", *lines]))
 
 
 def _number_input(page: Any, label: str) -> Any:

@@ -52,6 +52,12 @@ def machine_info() -> dict[str, Any]:
     }
 
 
+def _stat_fields(pid: int | str) -> list[str]:
+    """``/proc/<pid>/stat`` after the command name: [0] is field 3 (state), [11] and [12] fields 14 and 15
+    (utime, stime [clock ticks]), [19] field 22 (start time [clock ticks since boot]). Raises OSError."""
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+
+
 @dataclass(frozen=True)
 class ProcessUse:
     """One process of this machine: pid, age [s], CPU time so far [s] and command line."""
@@ -78,7 +84,7 @@ def running_controllers() -> list[ProcessUse]:
     for entry in entries:
         try:
             argv = (entry / "cmdline").read_bytes().split(b"\0")
-            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            stat = _stat_fields(entry.name)
         except OSError:
             continue
         words = [a.decode(errors="replace") for a in argv if a]
@@ -90,8 +96,8 @@ def running_controllers() -> list[ProcessUse]:
             continue  # e.g. `timeout 60 python -m controller.cli controller`: its python child is counted
         if not any(w == "controller.cli" or w.endswith("wbc-studio") for w in launcher):
             continue
-        cpu = (int(stat[11]) + int(stat[12])) / tick  # fields 14 and 15: utime, stime [clock ticks]
-        age = uptime - int(stat[19]) / tick  # field 22: start time [clock ticks since boot]
+        cpu = (int(stat[11]) + int(stat[12])) / tick
+        age = uptime - int(stat[19]) / tick
         found.append(ProcessUse(int(entry.name), age, cpu, " ".join(words)))
     return sorted(found, key=lambda p: p.pid)
 
@@ -146,8 +152,10 @@ class LoadMeter:
         done = resource.getrusage(resource.RUSAGE_CHILDREN)
         running = 0.0
         for child in multiprocessing.active_children():
-            try:  # /proc/<pid>/stat fields 14 and 15: utime and stime [clock ticks]
-                fields = Path(f"/proc/{child.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            if child.pid is None:
+                continue
+            try:
+                fields = _stat_fields(child.pid)
                 running += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
             except (OSError, IndexError, ValueError):
                 pass

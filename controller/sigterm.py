@@ -49,7 +49,8 @@ def popen_holding_sigterm(args: list[str], **kwargs: Any) -> subprocess.Popen[An
     SIGTERM when this process dies (:data:`PARENT_ENV`, see :func:`stop_with_parent`). Other threads of
     this process are unaffected; this thread's mask is restored before returning.
     """
-    env = dict(kwargs.pop("env", None) or os.environ)
+    given = kwargs.pop("env", None)
+    env = dict(os.environ if given is None else given)
     env[PARENT_ENV] = str(os.getpid())
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, _TERM)
     try:

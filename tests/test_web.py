@@ -123,9 +123,9 @@ class Controller:
     def start(self) -> None:
         command = [sys.executable, "-m", "controller.cli", "controller", "--listen", self.endpoint]
         # a session of its own, as `wbc-studio` starts it: in this process's session (one Linux autogroup) its
-        # RT thread, busy-waiting at nice −20, starved the studio and playwright here (render loop 2–7 Hz,
-        # a locator query up to 23 s), and a CI run on a slower host timed out five tests. It stops with
-        # this process (controller/sigterm.py), so a killed test run leaves no controller behind.
+        # RT thread, busy-waiting at nice −20, starved the studio and playwright here (render loop 10–17 Hz
+        # instead of 40, the first playwright call on the page up to 10 s). It stops with this process
+        # (controller/sigterm.py), so a killed test run leaves no controller behind.
         self.process = popen_holding_sigterm(
             command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
         )

@@ -15,7 +15,8 @@ from pathlib import Path
 
 from controller.errors import WbcError
 
-#: ``--method`` values (``controller.assembly.METHODS_AVAILABLE``; spelled out here to keep start-up light).
+#: ``--method`` values (``controller.scenarios.assembly.METHODS_AVAILABLE``; spelled out here to keep
+#: start-up light).
 _METHODS = ["proposed", "pinv", "qp", "hqp"]
 _METHOD_HELP = (
     "controller method: proposed (the paper, default), pinv (pseudo-inverse J̃, IV-A-3), "
@@ -110,8 +111,8 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _controller(args: argparse.Namespace) -> int:
-    from controller.loop_options import LoopOptions
-    from controller.serve import ControllerSettings, load_settings, merge, run
+    from controller.bus.serve import ControllerSettings, load_settings, merge, run
+    from controller.runtime.loop_options import LoopOptions
 
     if args.duration is not None and not args.duration > 0:
         raise WbcError(f"--duration must be a positive number of seconds, got {args.duration}")
@@ -179,8 +180,8 @@ def _send(args: argparse.Namespace) -> int:
 
     import zenoh
 
-    from controller.client import command_payload, fetch_config, new_id, send
-    from controller.zenoh_config import open_client
+    from controller.bus.client import command_payload, fetch_config, new_id, send
+    from controller.bus.zenoh_config import open_client
 
     zenoh.init_log_from_env_or("error")
     command_id = args.id or new_id()
@@ -203,9 +204,9 @@ def _send(args: argparse.Namespace) -> int:
 def _probe(args: argparse.Namespace) -> int:
     import zenoh
 
-    from controller.client import fetch_config
-    from controller.probe import measure, write_probe
-    from controller.zenoh_config import open_client
+    from controller.bench.probe import measure, write_probe
+    from controller.bus.client import fetch_config
+    from controller.bus.zenoh_config import open_client
 
     zenoh.init_log_from_env_or("error")
     session = open_client(args.connect, args.wait)
@@ -227,10 +228,10 @@ def _probe(args: argparse.Namespace) -> int:
 def _bus_bench(args: argparse.Namespace) -> int:
     import zenoh
 
-    from controller.bus_bench import run_bus_bench
+    from controller.bench.bus_bench import run_bus_bench
 
     zenoh.init_log_from_env_or("error")
-    from controller.zenoh_config import free_endpoint
+    from controller.bus.zenoh_config import free_endpoint
 
     endpoint = args.listen or free_endpoint()
     result = run_bus_bench(
@@ -256,8 +257,8 @@ def _bus_bench(args: argparse.Namespace) -> int:
 def _echo(args: argparse.Namespace) -> int:
     import zenoh
 
-    from controller.client import echo, fetch_config
-    from controller.zenoh_config import open_client
+    from controller.bus.client import echo, fetch_config
+    from controller.bus.zenoh_config import open_client
 
     zenoh.init_log_from_env_or("error")
     session = open_client(args.connect, args.wait)
@@ -272,7 +273,7 @@ def _echo(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from controller.bench import FULL, QUICK, run_bench, write_bench
+    from controller.bench.cost import FULL, QUICK, run_bench, write_bench
 
     def progress(message: str) -> None:
         print(f"bench: {message}", file=sys.stderr, flush=True)
@@ -296,8 +297,8 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from controller.compare import parse_methods, run_all, write_compare
-    from controller.headless import RunOptions
+    from controller.bench.compare import parse_methods, run_all, write_compare
+    from controller.runtime.headless import RunOptions
 
     methods = parse_methods(args.methods)
     options = RunOptions(scenario=args.scenario, weights=args.weights, duration=args.duration)
@@ -311,7 +312,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _headless(args: argparse.Namespace) -> int:
-    from controller.headless import RunOptions, print_progress, run, write_outputs
+    from controller.runtime.headless import RunOptions, print_progress, run, write_outputs
 
     options = RunOptions(
         scenario=args.scenario,
@@ -327,7 +328,7 @@ def _headless(args: argparse.Namespace) -> int:
     if args.run_async is None:
         result = run(options, progress)
     else:
-        from controller.loop import run_async
+        from controller.runtime.loop import run_async
 
         result = run_async(options, paced=args.run_async == "paced", progress=progress)
     if not args.quiet:
@@ -354,9 +355,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "headless":
             return _headless(args)
         if args.command == "controller":
-            from controller import sigterm
+            from controller.runtime import sigterm
 
-            sigterm.hold()  # a clean stop from here on, also during the imports (controller/sigterm.py)
+            sigterm.hold()  # a clean stop from here on, also during the imports (runtime/sigterm.py)
             sigterm.stop_with_parent()  # spawned by the studio: stop when it dies, even by SIGKILL
             try:
                 return _controller(args)

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from controller.bus.zenoh_config import free_endpoint, free_port
 from controller.errors import WbcError
-from controller.sigterm import popen_holding_sigterm
-from controller.zenoh_config import free_endpoint, free_port
+from controller.runtime.sigterm import popen_holding_sigterm
 from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT, Bridge, Poll
 from server.gizmos import TargetGizmos
 from server.panels import Panels
@@ -306,7 +306,7 @@ def local_studio() -> Iterator[tuple[StudioApp, str]]:
     root = Path(__file__).resolve().parents[1]
     command = [sys.executable, "-m", "controller.cli", "controller", "--listen", endpoint]
     # its own session, as `wbc-studio` starts it (Linux autogroups: see tests/test_web.py's Controller); it
-    # stops with this process (controller/sigterm.py)
+    # stops with this process (controller/runtime/sigterm.py)
     controller = popen_holding_sigterm(command, cwd=root, stdout=subprocess.DEVNULL, start_new_session=True)
     app = StudioApp(AppOptions(port=free_port(), connect=endpoint))
     try:

@@ -16,7 +16,7 @@ import sys
 import time
 from types import FrameType
 
-from controller.sigterm import popen_holding_sigterm
+from controller.runtime.sigterm import popen_holding_sigterm
 from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT
 
 DEFAULT_PORT = 8080
@@ -120,7 +120,7 @@ def run_studio(args: argparse.Namespace) -> int:
     command += ["--listen", args.studio_listen]
     signal.signal(signal.SIGTERM, _raise_interrupt)
     # SIGTERM held from the child's first instant: stop_process's SIGTERM is then a clean stop even while
-    # the controller still starts (controller/sigterm.py)
+    # the controller still starts (controller/runtime/sigterm.py)
     child = popen_holding_sigterm(command, stdout=subprocess.DEVNULL, start_new_session=True)
     app = StudioApp(AppOptions(host=args.studio_host, port=args.studio_port, connect=args.studio_listen))
     code = 0

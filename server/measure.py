@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from controller.state_record import decode
+from controller.bus.state_record import decode
 from server.app import StudioApp, local_studio
 from server.bridge import client_config
 from server.browser import SCENE_CANVAS, SMALL_VIEWPORT, chromium, open_live_page, project

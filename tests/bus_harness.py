@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from controller.client import Controller, fetch_config
-from controller.sigterm import popen_holding_sigterm
-from controller.zenoh_config import open_client
+from controller.bus.client import Controller, fetch_config
+from controller.bus.zenoh_config import open_client
+from controller.runtime.sigterm import popen_holding_sigterm
 
 ROOT = Path(__file__).resolve().parents[1]
 NICE = ("--nonrt-nice", "-5") if os.geteuid() == 0 else ()

@@ -6,13 +6,13 @@ from typing import Any
 
 import pytest
 
-from controller.assembly import Assembly
-from controller.config_reply import config_reply
-from controller.machine import running_controllers
-from controller.sim import Sim
-from controller.source import AssemblySource
-from controller.state_record import StateLayout, state_fields
-from controller.tasks import TaskTarget
+from controller.bus.config_reply import config_reply
+from controller.bus.state_record import StateLayout, state_fields
+from controller.robot.sim import Sim
+from controller.runtime.machine import running_controllers
+from controller.scenarios.assembly import Assembly
+from controller.scenarios.source import AssemblySource
+from controller.wbc.tasks import TaskTarget
 
 
 def pytest_report_header(config: pytest.Config) -> list[str]:

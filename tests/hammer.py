@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from controller.exchange import SeqlockBuffer
+from controller.runtime.exchange import SeqlockBuffer
 
 PAYLOAD = 200_000  # [float64 values] 1.6 MB: a write takes ~0.1 ms, long enough to be overlapped
 #: Pause between writes [s] (~0.15 ms with the sleep's overshoot): a reader copying the payload as fast as

@@ -18,7 +18,7 @@ if "--simd" not in sys.argv:
 
 import numpy as np
 
-from controller.headless import RunOptions, run
+from controller.runtime.headless import RunOptions, run
 
 TIMING = {"rt_ms", "nonrt_ms"}  # wall-clock measurements: the only signals allowed to differ
 

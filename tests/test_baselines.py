@@ -1,4 +1,4 @@
-"""The comparison controllers of section V (``controller/baselines``, ``controller/methods.py``).
+"""The comparison controllers of section V (``controller/baselines``, ``controller/baselines/methods.py``).
 
 Checked against the KKT oracle of eq. 1 (``tests/oracle.py``), never against the controllers themselves:
 
@@ -21,15 +21,16 @@ from types import MappingProxyType
 import numpy as np
 import pytest
 
-from controller.assembly import Assembly, assemble, load_spec
-from controller.bench_configs import by_tasks_specs
+from controller.baselines.methods import METHODS
+from controller.bench.configs import by_tasks_specs
 from controller.errors import WbcError
-from controller.headless import FALL_DROP_M
-from controller.loop import AssemblySource, Command, LoopContext
-from controller.nonrt_process import NonRtProcess
-from controller.scenario import METHODS, WeightSet
-from controller.sim import Sim
-from controller.tasks import TaskTarget
+from controller.robot.sim import Sim
+from controller.runtime.headless import FALL_DROP_M
+from controller.runtime.loop import AssemblySource, Command, LoopContext
+from controller.runtime.nonrt_process import NonRtProcess
+from controller.scenarios.assembly import Assembly, assemble, load_spec
+from controller.scenarios.spec import WeightSet
+from controller.wbc.tasks import TaskTarget
 from tests.oracle import KktOracle
 
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from controller import bench_configs as configs
-from controller.bench import BenchSizes, run_bench, write_bench
-from controller.loop_options import LoopOptions
+from controller.bench import configs
+from controller.bench.cost import BenchSizes, run_bench, write_bench
+from controller.runtime.loop_options import LoopOptions
 
 TINY = BenchSizes(ticks=12, warmup=4, reps=10, interactive_s=0.5)
 KEYS = {
@@ -67,8 +67,8 @@ def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> Non
 
 
 def test_cli_controller_prints_a_status_line_and_stops(capsys: pytest.CaptureFixture[str]) -> None:
+    from controller.bus.zenoh_config import free_endpoint
     from controller.cli import main
-    from controller.zenoh_config import free_endpoint
 
     endpoint = free_endpoint()  # not 7447: other controllers may be running on this machine
     args = ["controller", "--duration", "1.2", "--nonrt", "thread", "--no-spin", "--listen", endpoint]

@@ -23,10 +23,10 @@ import numpy as np
 import pytest
 import zenoh
 
-from controller.client import Controller
-from controller.loop_options import LoopContext, LoopOptions
-from controller.serve import ControllerNode, ControllerSettings
-from controller.zenoh_config import free_endpoint
+from controller.bus.client import Controller
+from controller.bus.serve import ControllerNode, ControllerSettings
+from controller.bus.zenoh_config import free_endpoint
+from controller.runtime.loop_options import LoopContext, LoopOptions
 from tests.bus_harness import (
     ROOT,
     START_TIMEOUT_S,
@@ -229,7 +229,7 @@ def test_the_example_client_in_protocol_md_runs(live: Live, tmp_path: Path) -> N
 
 
 def test_probe_measures_rate_latency_effect_and_bad_input(live: Live, tmp_path: Path) -> None:
-    from controller.probe import measure, write_probe
+    from controller.bench.probe import measure, write_probe
 
     result = measure(live.session, live.ctl, listen_s=1.0)
     path = write_probe(tmp_path, result)
@@ -306,7 +306,7 @@ def test_sigterm_at_any_moment_of_start_up_is_a_clean_stop(tmp_path: Path, when:
     """The studio stops its controller with SIGTERM, possibly before the controller's node is up (Python is
     still starting, or the controller imports Pinocchio, MuJoCo and Zenoh): a clean stop too, exit 0."""
     log = tmp_path / "controller.log"
-    process = spawn_controller(free_endpoint(), log=log)  # as the studio spawns it (controller/sigterm.py)
+    process = spawn_controller(free_endpoint(), log=log)  # as the studio spawns it (runtime/sigterm.py)
     try:
         if when == "while importing":
             time.sleep(0.3)

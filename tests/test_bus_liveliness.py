@@ -12,7 +12,7 @@ from typing import Any
 
 import zenoh
 
-from controller.zenoh_config import free_endpoint
+from controller.bus.zenoh_config import free_endpoint
 from tests.bus_harness import (
     START_TIMEOUT_S,
     client,

@@ -18,16 +18,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controller.assembly import Assembly
-from controller.command_decoding import decode_command
-from controller.commands import CommandBuilder
-from controller.config_reply import catalog, presets
-from controller.errors import WbcError
-from controller.glide import evaluate, quintic, start_glide
-from controller.live import LiveSettings
-from controller.loop_options import LoopContext, TickInfo
-from controller.model import qpos_from_pin, qvel_from_pin, rotation_from_wxyz
-from controller.protocol import (
+from controller.bus.command_decoding import decode_command
+from controller.bus.commands import CommandBuilder
+from controller.bus.config_reply import catalog, presets
+from controller.bus.live import LiveSettings
+from controller.bus.protocol import (
     COMMAND_KINDS,
     Catalog,
     ControlCommand,
@@ -37,9 +32,14 @@ from controller.protocol import (
     TaskEntry,
     WeightCommand,
 )
-from controller.serve import load_settings, merge
-from controller.sim import Sim
-from controller.state_record import StateEncoder, StateLayout, dtype_from_layout, state_fields
+from controller.bus.serve import load_settings, merge
+from controller.bus.state_record import StateEncoder, StateLayout, dtype_from_layout, state_fields
+from controller.errors import WbcError
+from controller.robot.model import qpos_from_pin, qvel_from_pin, rotation_from_wxyz
+from controller.robot.sim import Sim
+from controller.runtime.loop_options import LoopContext, TickInfo
+from controller.scenarios.assembly import Assembly
+from controller.scenarios.glide import evaluate, quintic, start_glide
 from tests.conftest import reply_of
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Capture-point limits (controller/capture.py) against the linear inverted pendulum they come from.
+"""Capture-point limits (controller/wbc/capture.py) against the linear inverted pendulum they come from.
 
 The reference is the LIPM itself, c̈ = ω² (c − p), integrated here tick by tick: the limits must keep its
 CoP p inside the box and bring its CoM to rest over the support however far the target lies, where the
@@ -16,13 +16,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controller.assembly import assemble, load_spec
-from controller.capture import GRAVITY, CaptureRegion, support_region
-from controller.contacts import PlaneContact
 from controller.errors import WbcError
-from controller.kinematics import Kinematics
-from controller.model import load_robot
-from controller.scenario import config_dir
+from controller.robot.model import load_robot
+from controller.scenarios.assembly import assemble, load_spec
+from controller.scenarios.locations import config_dir
+from controller.wbc.capture import GRAVITY, CaptureRegion, support_region
+from controller.wbc.contacts import PlaneContact
+from controller.wbc.kinematics import Kinematics
 
 HEIGHT = 0.75  # [m] CoM above the support
 OMEGA = math.sqrt(GRAVITY / HEIGHT)  # [1/s]

@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.assembly import assemble, load_spec
-from controller.contacts import ContactError, PlaneContact, wrench_cost_weights
 from controller.errors import ConfigError
-from controller.scenario import config_dir, load_scenario
+from controller.scenarios.assembly import assemble, load_spec
+from controller.scenarios.loader import load_scenario
+from controller.scenarios.locations import config_dir
+from controller.wbc.contacts import ContactError, PlaneContact, wrench_cost_weights
 
 FOOT = PlaneContact("lfoot", "lsole", 0, 0.5, -30.0, (-0.075, 0.075), (-0.05, 0.05))
 PALM = PlaneContact("lhand", "lpalm", 1, 0.05, -30.0, (-0.005, 0.005), (-0.005, 0.005))

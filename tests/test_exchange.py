@@ -21,11 +21,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 import pytest
 
-from controller.assembly import assemble, load_spec
-from controller.dynamics import DynamicsSnapshot
-from controller.exchange import ExchangeError, Latest, SeqlockBuffer
-from controller.sim import Sim
-from controller.snapshot_codec import SnapshotChannel, SnapshotCodec
+from controller.robot.sim import Sim
+from controller.runtime.exchange import ExchangeError, Latest, SeqlockBuffer
+from controller.runtime.snapshot_codec import SnapshotChannel, SnapshotCodec
+from controller.scenarios.assembly import assemble, load_spec
+from controller.wbc.dynamics import DynamicsSnapshot
 from tests.hammer import PAYLOAD, WRITE_GAP_S, read_loop, write_loop
 
 HAMMER_MAX_S = 10.0  # [s] upper bound of the in-process hammer until it overlaps a write

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from controller.model import SCENES
+from controller.robot.model import SCENES
 from server.geometry import (
     GeometryError,
     Kinematics,

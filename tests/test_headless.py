@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from controller.cli import main
-from controller.headless import RunOptions, run, write_outputs
-from controller.scenario import config_dir
+from controller.runtime.headless import RunOptions, run, write_outputs
+from controller.scenarios.locations import config_dir
 
 
 def early_paper1(tmp_path: Path) -> Path:

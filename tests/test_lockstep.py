@@ -1,11 +1,11 @@
-"""The lock-step snapshot schedules (controller/lockstep.py): ages, and the worker process = in-process."""
+"""The lock-step snapshot schedules (controller/runtime/lockstep.py): ages; worker process = in-process."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from controller.headless import RunOptions, run
+from controller.runtime.headless import RunOptions, run
 
 
 @pytest.mark.parametrize("every", [1, 2])

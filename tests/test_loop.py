@@ -22,16 +22,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from controller.control_loop import FETCH_GUARD_NS, PREPARE_GUARD_NS, ControlLoop, SlackWork
 from controller.errors import WbcError
-from controller.headless import RunOptions, run
-from controller.loop import run_async
-from controller.loop_options import LoopContext, LoopError, LoopOptions, TickInfo
-from controller.nonrt_process import NonRtProcess
-from controller.pacing import Pacer, PacingError
-from controller.scheduling import set_timer_slack
-from controller.sim import Sim
-from controller.source import AssemblySource
+from controller.robot.sim import Sim
+from controller.runtime.control_loop import FETCH_GUARD_NS, PREPARE_GUARD_NS, ControlLoop, SlackWork
+from controller.runtime.headless import RunOptions, run
+from controller.runtime.loop import run_async
+from controller.runtime.loop_options import LoopContext, LoopError, LoopOptions, TickInfo
+from controller.runtime.nonrt_process import NonRtProcess
+from controller.runtime.pacing import Pacer, PacingError
+from controller.runtime.scheduling import set_timer_slack
+from controller.scenarios.source import AssemblySource
 
 SLOW_NONRT_S = 0.02  # [s] extra time per snapshot: the snapshot age grows to ~20–25 ticks
 STAND_TOL_M = 0.005  # [m] CoM drift allowed while the snapshot is that old

@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from controller.errors import ModelError
-from controller.model import (
+from controller.robot.model import (
     RobotModel,
     generalized_force_mj_from_pin,
     generalized_force_pin_from_mj,

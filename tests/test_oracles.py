@@ -10,15 +10,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controller.contacts import PlaneContact, stacked_rows
-from controller.dynamics import compute_snapshot
 from controller.errors import WbcError
-from controller.kinematics import Kinematics
-from controller.linalg import cod, dc_inverse, spd_inverse, svd_rank_revealing
-from controller.model import load_robot
-from controller.qp import TaskOrientedQp
-from controller.tasks import Task, TaskStack, TaskTarget, build_task
-from controller.tasks.parts import ComPart, FrameOrientationPart, FramePositionPart, PosturePart
+from controller.robot.model import load_robot
+from controller.wbc.contacts import PlaneContact, stacked_rows
+from controller.wbc.dynamics import compute_snapshot
+from controller.wbc.kinematics import Kinematics
+from controller.wbc.linalg import cod, dc_inverse, spd_inverse, svd_rank_revealing
+from controller.wbc.qp import TaskOrientedQp
+from controller.wbc.tasks import Task, TaskStack, TaskTarget, build_task
+from controller.wbc.tasks.parts import ComPart, FrameOrientationPart, FramePositionPart, PosturePart
 from tests.oracle import KktOracle
 
 TOL = 1e-8
@@ -519,7 +519,7 @@ def test_the_oracles_exercise_both_the_stacked_cholesky_and_the_recursion(
     and from the recursion after them; the KKT oracles above run on configurations that take each route
     (Table 1: all five stacked; Table 2: the recursion from lhand on, which conflicts; a task blocked by its
     contact: from that task on)."""
-    import controller.dynamics as dynamics
+    import controller.wbc.dynamics as dynamics
 
     seen: list[int] = []
     original = dynamics.priority_maps

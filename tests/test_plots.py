@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import viser
 
-from controller.assembly import Assembly
-from controller.sim import Sim
-from controller.zenoh_config import free_port
+from controller.bus.zenoh_config import free_port
+from controller.robot.sim import Sim
+from controller.scenarios.assembly import Assembly
 from server.plots import SAMPLE_S, WINDOW_S, Columns, Plots, plot_specs
 from server.studio_config import StudioConfig, parse_config
 from tests.conftest import reply_of

@@ -11,17 +11,11 @@ import numpy as np
 import pytest
 
 from controller.errors import ConfigError, WbcError
-from controller.scenario import (
-    MotionSpec,
-    ScenarioSpec,
-    TaskSpec,
-    config_dir,
-    load_scenario,
-    load_weights,
-    priority_weights,
-    scenario_names,
-)
-from controller.trajectory import motion_offset, offsets_at
+from controller.scenarios.loader import load_scenario
+from controller.scenarios.locations import config_dir, scenario_names
+from controller.scenarios.spec import MotionSpec, ScenarioSpec, TaskSpec
+from controller.scenarios.trajectory import motion_offset, offsets_at
+from controller.scenarios.weights import load_weights, priority_weights
 
 # The COMAN+ joints (robots/comanplus.md) and the sites the paper's scenarios use.
 _SIDE_JOINTS = (

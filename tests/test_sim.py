@@ -10,9 +10,9 @@ import pinocchio as pin
 import pytest
 
 from controller.errors import ModelError
-from controller.model import RobotModel, load_robot
-from controller.sim import CONTACT_PRELOAD, Sim
-from controller.standing import StandingSpec, hip_width
+from controller.robot.model import RobotModel, load_robot
+from controller.robot.sim import CONTACT_PRELOAD, Sim
+from controller.robot.standing import StandingSpec, hip_width
 
 GRAVITY = 9.81  # [m/s²]
 ARM_JOINTS = ("Sh", "El", "Fo", "Wr")

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from controller.machine import running_controllers
-from controller.zenoh_config import free_endpoint, free_port
+from controller.bus.zenoh_config import free_endpoint, free_port
+from controller.runtime.machine import running_controllers
 from server.app import AppOptions, StudioApp, StudioError
 
 ROOT = Path(__file__).resolve().parents[1]

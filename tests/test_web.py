@@ -26,9 +26,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from controller.machine import LoadMeter, running_controllers
-from controller.sigterm import popen_holding_sigterm
-from controller.zenoh_config import free_endpoint, free_port
+from controller.bus.zenoh_config import free_endpoint, free_port
+from controller.runtime.machine import LoadMeter, running_controllers
+from controller.runtime.sigterm import popen_holding_sigterm
 from server.app import AppOptions, StudioApp
 from server.browser import (
     SCENE_CANVAS,
@@ -125,7 +125,7 @@ class Controller:
         # a session of its own, as `wbc-studio` starts it: in this process's session (one Linux autogroup) its
         # RT thread, busy-waiting at nice −20, starved the studio and playwright here (render loop 10–17 Hz
         # instead of 40, the first playwright call on the page up to 10 s). It stops with this process
-        # (controller/sigterm.py), so a killed test run leaves no controller behind.
+        # (controller/runtime/sigterm.py), so a killed test run leaves no controller behind.
         self.process = popen_holding_sigterm(
             command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
         )

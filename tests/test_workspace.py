@@ -11,12 +11,12 @@ import json
 import numpy as np
 import pytest
 
-from controller.assembly import Assembly
-from controller.command_decoding import decode_command
-from controller.config_reply import catalog
-from controller.protocol import TargetCommand
-from controller.sim import Sim
-from controller.source import AssemblySource
+from controller.bus.command_decoding import decode_command
+from controller.bus.config_reply import catalog
+from controller.bus.protocol import TargetCommand
+from controller.robot.sim import Sim
+from controller.scenarios.assembly import Assembly
+from controller.scenarios.source import AssemblySource
 
 
 def test_default_com_workspace_is_the_feet_support_less_the_glides_cop_shift(

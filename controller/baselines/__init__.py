@@ -6,7 +6,10 @@
 - :class:`HierarchicalQpController` (``hqp``): one QP per priority level, a strict hierarchy.
 
 Both share ``terms.py`` (eq. 1 and the contact constraint over (q̈, F_c)), ``dense_qp.py`` (proxsuite,
-allocated once, warm-started) and the tick of ``base.py``.
+allocated once, warm-started) and the tick of ``base.py``. ``methods.py`` switches a running controller
+between the four methods between two ticks.
+
+May import: ``controller.wbc`` and ``controller.errors``.
 """
 
 from controller.baselines.base import JointSpaceController

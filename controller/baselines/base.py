@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 from controller.baselines.dense_qp import Solution
 from controller.baselines.terms import JointSpaceTerms
 from controller.errors import ConfigError
-from controller.tasks import TaskTarget
-from controller.wbc import StepOutput, WholeBodyController
+from controller.wbc.step import StepOutput, WholeBodyController
+from controller.wbc.tasks import TaskTarget
 
 Array = NDArray[np.float64]
 

@@ -2,7 +2,7 @@
 
 Every matrix of a joint-space baseline changes with q, so each solve updates all of them (without a new
 preconditioner, ~0.2 ms saved); a failed solve is retried once cold, on a fresh solver with a preconditioner
-for this very problem (as ``controller/qp.py`` does), and otherwise the last good solution is kept.
+for this very problem (as ``controller/wbc/qp.py`` does), and otherwise the last good solution is kept.
 """
 
 from __future__ import annotations

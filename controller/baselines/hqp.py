@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from controller.baselines.base import JointSpaceController
 from controller.baselines.dense_qp import DenseQp, Solution
 from controller.baselines.weighted_qp import ACCELERATION_WEIGHT, TORQUE_WEIGHT
-from controller.wbc import WholeBodyController
+from controller.wbc.step import WholeBodyController
 
 Array = NDArray[np.float64]
 

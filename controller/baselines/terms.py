@@ -31,9 +31,9 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from scipy.linalg import solve_triangular
 
-from controller.contacts import PlaneContact, stacked_rows, tangential_selection
-from controller.kinematics import Kinematics
-from controller.tasks import Task
+from controller.wbc.contacts import PlaneContact, stacked_rows, tangential_selection
+from controller.wbc.kinematics import Kinematics
+from controller.wbc.tasks import Task
 
 Array = NDArray[np.float64]
 

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from controller.baselines.base import JointSpaceController
 from controller.baselines.dense_qp import DenseQp, Solution
-from controller.wbc import WholeBodyController
+from controller.wbc.step import WholeBodyController
 
 Array = NDArray[np.float64]
 

@@ -1,0 +1,120 @@
+"""The non-RT side (paper Fig. 1): keeps the dynamics snapshot fresh while the RT thread runs.
+
+It loops on the newest robot state the RT side posted, computes ``WholeBodyController.snapshot`` (eq. 2–8,
+~0.6–1 ms) and publishes it; the RT side takes the newest published snapshot every tick and never waits.
+Two interchangeable carriers, chosen by measurement (docs/performance.md):
+
+- :class:`NonRtThread` — a Python thread and :class:`~controller.runtime.exchange.Latest` (reference swap).
+  Cheap,
+  but it shares the GIL with the RT thread;
+- :class:`~controller.runtime.nonrt_process.NonRtProcess` — a worker process (spawned, never forked) with its
+  own
+  controller built from the same :class:`~controller.scenarios.source.AssemblySource`, exchanging states and
+  snapshots through shared-memory seqlocks.
+
+Both offer the same RT-side interface: ``post_state``, ``latest``, ``check``; and ``start``/``stop``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controller.errors import WbcError
+from controller.runtime.exchange import Latest
+from controller.runtime.scheduling import renice
+from controller.wbc.dynamics import DynamicsSnapshot
+
+Array = NDArray[np.float64]
+
+#: Sleep of an idle non-RT loop between looks at the state [s] (it releases the GIL meanwhile).
+IDLE_POLL_S = 5e-5
+
+
+class NonRtError(WbcError):
+    """The non-RT side failed or could not start; the message carries its error."""
+
+
+class NonRtThread:
+    """The non-RT loop as a thread of this process, exchanging by reference swap."""
+
+    def __init__(
+        self,
+        compute: Callable[[Array, int], DynamicsSnapshot],
+        first: DynamicsSnapshot,
+        delay_s: float = 0.0,
+        nice: int = 0,
+    ) -> None:
+        """Args:
+        compute: (q, tick) → snapshot, e.g. ``WholeBodyController.snapshot`` (uses its own Pinocchio data).
+        first: The snapshot the RT side uses until the first one computed here.
+        delay_s: Extra sleep after each computation [s]: emulates a slower non-RT computer (tests, studies).
+        nice: Nice value of the thread (Linux per-thread), −20…19 (best effort: see :attr:`nice_note`).
+        """
+        self._compute = compute
+        self._delay_s = delay_s
+        self._nice = nice
+        self.nice_note = ""
+        self._state: Latest[tuple[int, Array]] = Latest((first.tick, first.q))
+        self._snapshot: Latest[DynamicsSnapshot] = Latest(first)
+        self._failure: Latest[str] = Latest("")
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        """Start the thread (named ``wbc-nonrt``)."""
+        self._thread = threading.Thread(target=self._run, name="wbc-nonrt", daemon=True)
+        self._thread.start()
+        if self._thread.native_id is not None:
+            self.nice_note = renice(self._thread.native_id, self._nice)
+
+    def _run(self) -> None:
+        last: object = None
+        try:
+            while not self._stop.is_set():
+                posted = self._state.read()
+                if posted is last:  # every post is a new tuple: a state re-posted for the same tick (after
+                    time.sleep(IDLE_POLL_S)  # a command moved the sim) is computed again
+                    continue
+                tick, q = posted
+                snap = self._compute(q, tick)
+                if self._delay_s > 0 and self._stop.wait(self._delay_s):
+                    return
+                self._snapshot.publish(snap)
+                last = posted
+        except Exception:
+            self._failure.publish(traceback.format_exc())
+
+    @property
+    def native_id(self) -> int:
+        """The thread's OS id (for scheduling), 0 before start."""
+        return (self._thread.native_id or 0) if self._thread is not None else 0
+
+    def post_state(self, tick: int, q: Array, method: int = 0) -> None:
+        """RT side: the newest configuration (nq,) at ``tick``; ``q`` must not be modified afterwards.
+
+        ``method`` is ignored: the thread shares the controller, whose snapshot follows its active method.
+        """
+        self._state.publish((tick, q))
+
+    def latest(self) -> DynamicsSnapshot:
+        """RT side: the newest snapshot (never blocks)."""
+        return self._snapshot.read()
+
+    def check(self) -> None:
+        """Raise :class:`NonRtError` if the thread failed."""
+        failure = self._failure.read()
+        if failure:
+            raise NonRtError(f"the non-RT thread failed:\n{failure}")
+
+    def stop(self) -> None:
+        """Stop and join the thread (idempotent)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10.0)
+            self._thread = None

@@ -18,7 +18,7 @@ PACKAGE = ROOT / "controller"
 #: What each part of ``controller`` may import from the others (besides itself).
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
-    "wbc": {"errors"},
+    "wbc": {"errors", "_native"},
     "robot": {"errors"},
     "baselines": {"errors", "wbc"},
     "scenarios": {"errors", "wbc", "baselines", "robot"},
@@ -93,6 +93,6 @@ def test_the_maths_imports_neither_the_runtime_nor_the_bus_nor_the_web() -> None
     loaded = set(json.loads(result.stdout))
     assert "controller.wbc.step" in loaded  # the probe did import the maths
     ours = sorted(m for m in loaded if m.startswith("controller.") and not m.startswith("controller.wbc"))
-    assert ours == ["controller.errors"], ours
+    assert set(ours) <= {"controller.errors", "controller._native"}, ours
     foreign = sorted(m for m in loaded if m.split(".")[0] in {"zenoh", "viser", "mujoco", "matplotlib"})
     assert not foreign, foreign

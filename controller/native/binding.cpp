@@ -1,0 +1,224 @@
+// controller._native: the nanobind module. It only binds (style habit 17): every computation releases the
+// GIL, wbc::Error becomes controller.errors.WbcError with its message, std::invalid_argument a ValueError.
+// Inputs are Eigen::Ref (no copy for contiguous float64); per-tick outputs go into the caller's buffers.
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/stl/shared_ptr.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include "controller.hpp"
+#include "errors.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using Release = nb::call_guard<nb::gil_scoped_release>;
+using ConstRef = Eigen::Ref<const Eigen::VectorXd>;
+using OutRef = Eigen::Ref<Eigen::VectorXd>;
+
+// Immutable once adopted: Python sees a handle with read-only copies of its matrices.
+using Snapshot = wbc::DynamicsSnapshot;
+
+std::shared_ptr<Snapshot> mutable_handle(const wbc::SnapshotPtr& snap) { return std::const_pointer_cast<Snapshot>(snap); }
+
+const char* const kQpStatusNames[] = {
+    "PROXQP_SOLVED",          "PROXQP_MAX_ITER_REACHED", "PROXQP_PRIMAL_INFEASIBLE",
+    "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE", "PROXQP_DUAL_INFEASIBLE", "PROXQP_NOT_RUN"};
+
+}  // namespace
+
+NB_MODULE(_native, m) {
+  m.doc() = "WBC Studio's native core: the paper's controller on Pinocchio's and proxsuite's C++ APIs";
+
+  // A reference kept for the process's life (never released: the translator may run until exit).
+  static PyObject* wbc_error = nb::object(nb::module_::import_("controller.errors").attr("WbcError")).release().ptr();
+  nb::register_exception_translator(
+      [](const std::exception_ptr& p, void*) {
+        try {
+          std::rethrow_exception(p);
+        } catch (const wbc::Error& e) {
+          PyErr_SetString(wbc_error, e.what());
+        }
+      });
+
+  nb::list names;
+  for (const char* name : kQpStatusNames) names.append(name);
+  m.attr("QP_STATUS_NAMES") = nb::tuple(names);
+
+  nb::class_<wbc::ModelSpec>(m, "ModelSpec")
+      .def(nb::init<>())
+      .def_rw("joint_names", &wbc::ModelSpec::joint_names)
+      .def_rw("joint_types", &wbc::ModelSpec::joint_types)
+      .def_rw("parents", &wbc::ModelSpec::parents)
+      .def_rw("joint_axes", &wbc::ModelSpec::joint_axes)
+      .def_rw("joint_translations", &wbc::ModelSpec::joint_translations)
+      .def_rw("joint_rotations", &wbc::ModelSpec::joint_rotations)
+      .def_rw("masses", &wbc::ModelSpec::masses)
+      .def_rw("levers", &wbc::ModelSpec::levers)
+      .def_rw("inertias", &wbc::ModelSpec::inertias)
+      .def_rw("frame_names", &wbc::ModelSpec::frame_names)
+      .def_rw("frame_parent_joints", &wbc::ModelSpec::frame_parent_joints)
+      .def_rw("frame_parent_frames", &wbc::ModelSpec::frame_parent_frames)
+      .def_rw("frame_types", &wbc::ModelSpec::frame_types)
+      .def_rw("frame_translations", &wbc::ModelSpec::frame_translations)
+      .def_rw("frame_rotations", &wbc::ModelSpec::frame_rotations)
+      .def_rw("armature", &wbc::ModelSpec::armature)
+      .def_rw("gravity", &wbc::ModelSpec::gravity);
+
+  nb::class_<wbc::TaskSpec>(m, "TaskSpec")
+      .def(nb::init<>())
+      .def_rw("name", &wbc::TaskSpec::name)
+      .def_rw("kind", &wbc::TaskSpec::kind)
+      .def_rw("frame_id", &wbc::TaskSpec::frame_id)
+      .def_rw("rows", &wbc::TaskSpec::rows)
+      .def_rw("priority", &wbc::TaskSpec::priority)
+      .def_rw("kp", &wbc::TaskSpec::kp)
+      .def_rw("kv", &wbc::TaskSpec::kv)
+      .def_rw("amend", &wbc::TaskSpec::amend)
+      .def_rw("accel_limit", &wbc::TaskSpec::accel_limit);
+
+  nb::class_<wbc::ContactSpec>(m, "ContactSpec")
+      .def(nb::init<>())
+      .def_rw("name", &wbc::ContactSpec::name)
+      .def_rw("frame_id", &wbc::ContactSpec::frame_id)
+      .def_rw("mu", &wbc::ContactSpec::mu)
+      .def_rw("fz_max", &wbc::ContactSpec::fz_max)
+      .def_rw("cop_x_min", &wbc::ContactSpec::cop_x_min)
+      .def_rw("cop_x_max", &wbc::ContactSpec::cop_x_max)
+      .def_rw("cop_y_min", &wbc::ContactSpec::cop_y_min)
+      .def_rw("cop_y_max", &wbc::ContactSpec::cop_y_max);
+
+  nb::class_<wbc::Settings>(m, "Settings")
+      .def(nb::init<>())
+      .def_rw("decomposition", &wbc::Settings::decomposition)
+      .def_rw("resolution", &wbc::Settings::resolution)
+      .def_rw("wrench_cost", &wbc::Settings::wrench_cost)
+      .def_rw("wrench_scale", &wbc::Settings::wrench_scale)
+      .def_rw("qp_eps_abs", &wbc::Settings::qp_eps_abs)
+      .def_rw("qp_max_iter", &wbc::Settings::qp_max_iter)
+      .def_rw("capture_gain", &wbc::Settings::capture_gain)
+      .def_rw("capture_margin", &wbc::Settings::capture_margin);
+
+  nb::class_<wbc::ControllerSpec>(m, "ControllerSpec")
+      .def(nb::init<>())
+      .def_rw("model", &wbc::ControllerSpec::model)
+      .def_rw("tasks", &wbc::ControllerSpec::tasks)
+      .def_rw("contacts", &wbc::ControllerSpec::contacts)
+      .def_rw("torque_limit", &wbc::ControllerSpec::torque_limit)
+      .def_rw("task_weights", &wbc::ControllerSpec::task_weights)
+      .def_rw("contact_weight", &wbc::ControllerSpec::contact_weight)
+      .def_rw("settings", &wbc::ControllerSpec::settings);
+
+  nb::class_<wbc::Robot::TaskEvaluation>(m, "TaskEvaluation")
+      .def_ro("error", &wbc::Robot::TaskEvaluation::error)
+      .def_ro("velocity", &wbc::Robot::TaskEvaluation::velocity)
+      .def_ro("drift", &wbc::Robot::TaskEvaluation::drift)
+      .def_ro("reference", &wbc::Robot::TaskEvaluation::reference)
+      .def_ro("values", &wbc::Robot::TaskEvaluation::values)
+      .def_ro("jacobian", &wbc::Robot::TaskEvaluation::jacobian);
+
+  nb::class_<wbc::Robot>(m, "Robot")
+      .def(nb::init<const wbc::ModelSpec&>(), "spec"_a, Release())
+      .def_prop_ro("nq", &wbc::Robot::nq)
+      .def_prop_ro("nv", &wbc::Robot::nv)
+      .def_prop_ro("njoints", &wbc::Robot::njoints)
+      .def_prop_ro("nframes", &wbc::Robot::nframes)
+      .def("frame_names", &wbc::Robot::frame_names)
+      .def("frame_parent_joints", &wbc::Robot::frame_parent_joints)
+      .def("body_masses", &wbc::Robot::body_masses)
+      .def("body_inertias", &wbc::Robot::body_inertias)
+      .def("crba", &wbc::Robot::crba, "q"_a, Release())
+      .def("rnea", &wbc::Robot::rnea, "q"_a, "v"_a, "a"_a, Release())
+      .def("minverse", &wbc::Robot::minverse, "q"_a, Release())
+      .def("frame_jacobian", &wbc::Robot::frame_jacobian, "q"_a, "frame"_a, "local"_a, Release())
+      .def("frame_placement", &wbc::Robot::frame_placement, "q"_a, "frame"_a, Release())
+      .def("com_jacobian", &wbc::Robot::com_jacobian, "q"_a, Release())
+      .def("com", &wbc::Robot::com, "q"_a, Release())
+      .def("evaluate_tasks", &wbc::Robot::evaluate_tasks, "tasks"_a, "q"_a, "v"_a, "targets"_a, Release());
+
+  nb::class_<Snapshot>(m, "DynamicsSnapshot")
+      .def(nb::init<>())
+      .def_rw("tick", &Snapshot::tick)
+      .def_rw("q", &Snapshot::q)
+      .def_rw("jbar_c_t", &Snapshot::jbar_c_t)
+      .def_rw("lambda_c", &Snapshot::lambda_c)
+      .def_rw("jbar_c_t_s", &Snapshot::jbar_c_t_s)
+      .def_rw("j_phi", &Snapshot::j_phi)
+      .def_rw("j_jbar_c", &Snapshot::j_jbar_c)
+      .def_rw("t_tasks", &Snapshot::t_tasks)
+      .def_rw("t_w", &Snapshot::t_w)
+      .def_rw("grasp", &Snapshot::grasp)
+      .def_rw("lambdas", &Snapshot::lambdas)
+      .def_rw("task_full_rank", &Snapshot::task_full_rank)
+      .def_rw("w_rank", &Snapshot::w_rank)
+      .def_rw("compute_ns", &Snapshot::compute_ns)
+      .def_prop_ro("task_bounds", [](const Snapshot& s) { return s.task_bounds; })
+      .def_prop_ro("has_qp_terms", [](const Snapshot& s) { return s.has_qp_terms; })
+      .def_prop_ro("t_rho", [](const Snapshot& s) { return s.qp_terms.t_rho; })
+      .def_prop_ro("e", [](const Snapshot& s) { return s.qp_terms.e; })
+      .def_prop_ro("pe", [](const Snapshot& s) { return s.qp_terms.pe; })
+      .def_prop_ro("epe", [](const Snapshot& s) { return s.qp_terms.epe; })
+      .def_prop_ro("c_contact", [](const Snapshot& s) { return s.qp_terms.c_contact; });
+
+  nb::class_<wbc::StepInfo>(m, "StepInfo")
+      .def_ro("qp_ok", &wbc::StepInfo::qp_ok)
+      .def_ro("qp_status", &wbc::StepInfo::qp_status)
+      .def_ro("qp_iterations", &wbc::StepInfo::qp_iterations)
+      .def_ro("snapshot_tick", &wbc::StepInfo::snapshot_tick)
+      .def_ro("rt_ns", &wbc::StepInfo::rt_ns);
+
+  nb::class_<wbc::QpProblem>(m, "QpProblem")
+      .def_ro("h", &wbc::QpProblem::h)
+      .def_ro("g", &wbc::QpProblem::g)
+      .def_ro("a", &wbc::QpProblem::a)
+      .def_ro("b", &wbc::QpProblem::b)
+      .def_ro("c", &wbc::QpProblem::c)
+      .def_ro("l", &wbc::QpProblem::l)
+      .def_ro("u", &wbc::QpProblem::u);
+
+  nb::class_<wbc::Controller>(m, "Controller")
+      .def(nb::init<const wbc::ControllerSpec&>(), "spec"_a, Release())
+      .def_prop_ro("nq", &wbc::Controller::nq)
+      .def_prop_ro("nv", &wbc::Controller::nv)
+      .def_prop_ro("task_rows", &wbc::Controller::task_rows)
+      .def_prop_ro("target_size", &wbc::Controller::target_size)
+      .def_prop_ro("step_size", &wbc::Controller::step_size)
+      .def("target_offsets", &wbc::Controller::target_offsets)
+      .def("step_offsets", &wbc::Controller::step_offsets)
+      .def(
+          "snapshot",
+          [](wbc::Controller& self, const ConstRef& q, long tick, const std::string& resolution) {
+            return mutable_handle(self.snapshot(q, tick, resolution));
+          },
+          "q"_a, "tick"_a, "resolution"_a = "", Release())
+      .def(
+          "adopt", [](const wbc::Controller& self, const Snapshot& snap) { return mutable_handle(self.adopt(snap)); },
+          "snapshot"_a, Release())
+      .def("prepare", [](wbc::Controller& self, const std::shared_ptr<Snapshot>& snap) { self.prepare(snap); },
+           "snapshot"_a, Release())
+      .def(
+          "step",
+          [](wbc::Controller& self, const ConstRef& q, const ConstRef& v, const ConstRef& targets,
+             const std::shared_ptr<Snapshot>& snap, bool measured, OutRef out) {
+            return self.step(q, v, targets, snap, measured, out);
+          },
+          "q"_a, "v"_a, "targets"_a, "snapshot"_a, "measured"_a, "out"_a.noconvert(), Release())
+      .def("measure", &wbc::Controller::measure, "q"_a, "v"_a, Release())
+      .def("hold_targets", &wbc::Controller::hold_targets, "q"_a, "v"_a, "out"_a.noconvert(), Release())
+      .def("reset", &wbc::Controller::reset, Release())
+      .def("set_weights", &wbc::Controller::set_weights, "task_weights"_a, "contact_weight"_a, Release())
+      .def("set_torque_limit", &wbc::Controller::set_torque_limit, "limit"_a, Release())
+      .def("set_gains", &wbc::Controller::set_gains, "task"_a, "kp"_a, "kv"_a, Release())
+      .def("com", &wbc::Controller::com)
+      .def("com_velocity", &wbc::Controller::com_velocity)
+      .def("task_values", &wbc::Controller::task_values)
+      .def("h", &wbc::Controller::h)
+      .def("placement", &wbc::Controller::placement, "frame"_a)
+      .def("qp_problem", &wbc::Controller::qp_problem)
+      .def_prop_ro("qp_n_var", &wbc::Controller::qp_n_var)
+      .def_prop_ro("qp_retries", &wbc::Controller::qp_retries)
+      .def_prop_ro("qp_cost_scale", &wbc::Controller::qp_cost_scale);
+}

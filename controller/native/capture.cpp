@@ -1,0 +1,3 @@
+// placeholder: implemented on its own branch
+#include "capture.hpp"
+#include "errors.hpp"

@@ -1,0 +1,3 @@
+// placeholder: implemented on its own branch
+#include "linalg.hpp"
+#include "errors.hpp"

@@ -1,0 +1,3 @@
+// placeholder: implemented on its own branch
+#include "priority.hpp"
+#include "errors.hpp"

@@ -1,0 +1,64 @@
+// The controller step: robot state + targets + newest snapshot → joint torques and diagnostics
+// (controller/wbc/step.py, WholeBodyController.step). One RT tick (Fig. 1):
+//   1. kinematics at (q, q̇): task values, ẋ, J̇ q̇; J̇_c q̇; h = b + g;
+//   2. the PD references ẍ* and the fresh drifts c_i = J̇_i q̇ − J_i Φ h − J_i J̄_c J̇_c q̇;
+//   3. the task-oriented QP (eq. 9–15), warm-started, with the capture-point bounds when enabled;
+//   4. Γ (eq. 12) clamped to the torque limits (the last torque if not finite); the predicted wrench (eq. 13).
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "capture.hpp"
+#include "outputs.hpp"
+#include "qp.hpp"
+#include "spec.hpp"
+#include "tasks.hpp"
+
+namespace wbc {
+
+class RtController {
+ public:
+  // The RT side of spec's controller on model (which must outlive it).
+  RtController(const pinocchio::Model& model, const ControllerSpec& spec);
+  ~RtController();
+
+  const TaskStack& stack() const { return stack_; }
+  const Kinematics& kinematics() const { return kin_; }
+  const StepLayout& layout() const { return layout_; }
+  TaskOrientedQp& qp() { return *qp_; }
+
+  void set_weights(const std::vector<double>& task_weights, double contact_weight);
+  void set_torque_limit(const Eigen::VectorXd& limit);
+  void set_gains(int task, double kp, double kv) { stack_.set_gains(task, kp, kv); }
+
+  // Update the RT kinematics at (q, q̇) (step.py's measure).
+  void measure(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v);
+  // Targets holding every task at its value at (q, q̇), in the stack's TargetLayout; the capture region is
+  // taken here the first time (a start-up error, not one in the RT loop).
+  void hold_targets(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
+                    Eigen::Ref<Eigen::VectorXd> targets);
+  void prepare(const SnapshotPtr& snap);
+  // One tick; measured: measure() was already called at (q, v). out: layout().size entries.
+  StepInfo step(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
+                const Eigen::Ref<const Eigen::VectorXd>& targets, const SnapshotPtr& snap, bool measured,
+                Eigen::Ref<Eigen::VectorXd> out);
+  void reset();  // the QP's warm start (a reset of the robot)
+
+ private:
+  const pinocchio::Model& model_;
+  Settings settings_;
+  std::vector<PlaneContact> contacts_;
+  Kinematics kin_;
+  TaskStack stack_;
+  StepLayout layout_;
+  std::unique_ptr<TaskOrientedQp> qp_;
+  std::vector<int> capture_rows_;  // stacked rows of the CoM task's x and y, if the capture limits are on
+  bool has_capture_ = false;
+  CaptureRegion capture_;
+  Eigen::VectorXd torque_limit_, last_torque_, contact_drift_, drift_;
+  Eigen::MatrixXd cc_;
+  Eigen::VectorXd dc_;
+};
+
+}  // namespace wbc

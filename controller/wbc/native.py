@@ -1,0 +1,150 @@
+"""The native core (``controller/native/``, C++17): this package's controller on Pinocchio's and proxsuite's
+C++ APIs, bound as ``controller._native`` (nanobind).
+
+The Python modules of ``controller.wbc`` stay the reference the maths is read in; the C++ files mirror them
+file for file under the same names (``native/dynamics.cpp`` implements ``dynamics.py``). This module hands
+the native side what it is built from — the very objects the Python controller is built from:
+
+- the Pinocchio model, joint by joint and frame by frame (:func:`model_spec`: ids, placements, inertias,
+  armature and gravity equal the Python model's; ``tests/test_native_model.py`` checks the algorithms);
+- the tasks, the contacts and the numerical settings (:func:`task_spec`, :func:`contact_spec`).
+
+``pip install -e .`` compiles the module (``CMakeLists.txt``); :func:`load` says how to rebuild it when a C++
+source is newer than the compiled module.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from controller.errors import WbcError
+from controller.wbc.contacts import PlaneContact
+from controller.wbc.tasks.task import Task
+
+#: Where the C++ sources live (their modification times tell whether the module is stale).
+SOURCE_DIR = Path(__file__).resolve().parents[1] / "native"
+#: Joint types the native model builder takes, by Pinocchio's short name.
+_JOINT_TYPES = {
+    "JointModelFreeFlyer": "free",
+    "JointModelRX": "rx",
+    "JointModelRY": "ry",
+    "JointModelRZ": "rz",
+    "JointModelRevoluteUnaligned": "revolute",
+}
+
+_MODULE: ModuleType | None = None
+
+
+def load() -> ModuleType:
+    """``controller._native``, imported once.
+
+    Raises:
+        WbcError: If the module is not built, or older than a C++ source (with the command that rebuilds it).
+    """
+    global _MODULE
+    if _MODULE is not None:
+        return _MODULE
+    try:
+        from controller import _native  # type: ignore[attr-defined]
+    except ImportError as exc:
+        raise WbcError(
+            f"the native core is not built ({exc}); build it with `pip install -e .` in the repository, "
+            "or use --backend python"
+        ) from exc
+    built = Path(_native.__file__).stat().st_mtime
+    newer = sorted(p.name for p in SOURCE_DIR.glob("*.[ch]pp") if p.stat().st_mtime > built)
+    if newer:
+        raise WbcError(
+            f"the native core is older than {', '.join(newer)}: rebuild it with `pip install -e .` "
+            "(or use --backend python)"
+        )
+    _MODULE = _native
+    return _native
+
+
+def _rows9(rotations: Sequence[np.ndarray]) -> np.ndarray:
+    """3 × 3 rotations → (n, 9) row-major."""
+    return np.asarray([np.asarray(r, dtype=float).reshape(9) for r in rotations]).reshape(-1, 9)
+
+
+def model_spec(model: pin.Model) -> Any:
+    """The native ``ModelSpec`` of a Pinocchio model: joints, their bodies' inertias, frames, armature.
+
+    Raises:
+        WbcError: For a joint type the native builder does not take (it lists the ones it does).
+    """
+    native = load()
+    spec = native.ModelSpec()
+    joints = range(1, model.njoints)
+    types, axes = [], []
+    for j in joints:
+        joint = model.joints[j]
+        name = joint.shortname()
+        if name not in _JOINT_TYPES:
+            allowed = ", ".join(_JOINT_TYPES)
+            raise WbcError(f"joint {model.names[j]!r} is a {name}; the native core takes: {allowed}")
+        types.append(_JOINT_TYPES[name])
+        axes.append(
+            np.asarray(joint.extract().axis, dtype=float) if name.endswith("Unaligned") else np.zeros(3)
+        )
+    spec.joint_names = [model.names[j] for j in joints]
+    spec.joint_types = types
+    spec.parents = [int(model.parents[j]) for j in joints]
+    spec.joint_axes = np.asarray(axes).reshape(-1, 3)
+    spec.joint_translations = np.asarray([model.jointPlacements[j].translation for j in joints]).reshape(
+        -1, 3
+    )
+    spec.joint_rotations = _rows9([model.jointPlacements[j].rotation for j in joints])
+    spec.masses = np.asarray([model.inertias[j].mass for j in joints], dtype=float)
+    spec.levers = np.asarray([model.inertias[j].lever for j in joints]).reshape(-1, 3)
+    spec.inertias = _rows9([model.inertias[j].inertia for j in joints])
+    frames = list(model.frames)[1:]  # frame 0, the universe, the native model makes itself
+    spec.frame_names = [f.name for f in frames]
+    spec.frame_parent_joints = [int(f.parentJoint) for f in frames]
+    spec.frame_parent_frames = [int(f.parentFrame) for f in frames]
+    spec.frame_types = [int(f.type) for f in frames]
+    spec.frame_translations = np.asarray([f.placement.translation for f in frames]).reshape(-1, 3)
+    spec.frame_rotations = _rows9([f.placement.rotation for f in frames])
+    spec.armature = np.asarray(model.armature, dtype=float)
+    spec.gravity = np.asarray(model.gravity.linear, dtype=float)
+    return spec
+
+
+def task_spec(task: Task) -> Any:
+    """The native ``TaskSpec`` of a task (its parts' frame, selected rows, priority, gains, amendability)."""
+    spec = load().TaskSpec()
+    spec.name = task.name
+    spec.kind = task.kind
+    frames = [p.frame_id for p in task.parts if hasattr(p, "frame_id")]
+    spec.frame_id = int(frames[0]) if frames else -1
+    spec.rows = [int(r) for r in task.rows]
+    spec.priority = int(task.priority)
+    spec.kp = float(task.kp)
+    spec.kv = float(task.kv)
+    spec.amend = bool(task.amend)
+    spec.accel_limit = math.nan if task.accel_limit is None else float(task.accel_limit)
+    return spec
+
+
+def contact_spec(contact: PlaneContact) -> Any:
+    """The native ``ContactSpec`` of a plane contact (its bounds as the controller uses them)."""
+    spec = load().ContactSpec()
+    spec.name = contact.name
+    spec.frame_id = int(contact.frame_id)
+    spec.mu = float(contact.mu)
+    spec.fz_max = float(contact.fz_max)
+    spec.cop_x_min, spec.cop_x_max = (float(x) for x in contact.cop_x)
+    spec.cop_y_min, spec.cop_y_max = (float(y) for y in contact.cop_y)
+    return spec
+
+
+def robot(model: pin.Model) -> Any:
+    """A native ``Robot`` (the model alone, with the algorithms the tests compare) built from ``model``."""
+    return load().Robot(model_spec(model))

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 from controller.robot.model import load_robot
-from controller.scenarios.assembly import load_spec, assemble
+from controller.scenarios.assembly import assemble, load_spec
 from controller.wbc import native
 from controller.wbc.kinematics import Kinematics
 from controller.wbc.tasks import TaskStack, TaskTarget

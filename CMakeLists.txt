@@ -55,7 +55,7 @@ add_library(wbc_core STATIC
   ${WBC_NATIVE}/kinematics.cpp
   ${WBC_NATIVE}/contacts.cpp
   ${WBC_NATIVE}/tasks.cpp
-  ${WBC_NATIVE}/snapshot.cpp
+  ${WBC_NATIVE}/qp_terms.cpp
   ${WBC_NATIVE}/linalg.cpp
   ${WBC_NATIVE}/priority.cpp
   ${WBC_NATIVE}/dynamics.cpp

@@ -75,7 +75,7 @@ def shadow(
         asm.targets.hold(asm.controller.hold_targets(state.q, state.v))
     snaps = {name: asm.controller.snapshot(state.q, 0) for name, asm in variants.items()}
     driver_snap = driver.controller.snapshot(state.q, 0)
-    com0 = driver.controller.kin_rt.com()[2]
+    com0 = driver.controller.com()[2]
     names = list(variants)
     out = {name: Timings() for name in names}
     for tick in range(warmup + ticks):
@@ -112,7 +112,7 @@ def shadow(
                     record.twin_nonrt_ns.append(twin_ns)
         sim.apply(command.torque)
         sim.step()
-        com = driver.controller.kin_rt.com()
+        com = driver.controller.com()
         if has_fallen(com, com0, sim):
             raise WbcError(f"the benchmark's driver {driver.spec.name!r} fell at t = {state.t:.3f} s")
     return out, sim.state().q

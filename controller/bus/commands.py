@@ -124,7 +124,7 @@ class CommandBuilder:
         index = self._index[msg.task]
 
         def apply(ctx: LoopContext) -> str:
-            ctx.controller.stack.set_gains(index, msg.kp, msg.kv)
+            ctx.controller.set_gains(index, msg.kp, msg.kv)
             task = ctx.controller.stack.tasks[index]
             return f"task {msg.task!r}: kp = {task.kp:g} 1/s², kv = {task.kv:g} 1/s"
 

@@ -248,11 +248,11 @@ class StateEncoder:
         sc[3] = info.nonrt_ms
         sc[4] = info.lateness_ns * 1e-6
         sc[5] = live.contact_weight
-        parts: list[Any] = [sc, state.q, state.v, ctl.kin_rt.com(), out.torque]
+        parts: list[Any] = [sc, state.q, state.v, ctl.com(), out.torque]
         targets, stack = info.targets, ctl.stack
         values = [v for t in targets for v in t.values]
         values += [v for i in range(len(targets)) for v in gen.goal(i)]
-        values += stack.flat_values()
+        values += ctl.task_values()
         rotational, cacheable, cached, cached_quat = (
             self._rotational,
             self._cacheable,

@@ -14,6 +14,7 @@
 #include "dynamics.hpp"
 #include "errors.hpp"
 #include "model.hpp"
+#include "qp_terms.hpp"
 #include "step.hpp"
 #include "tasks.hpp"
 
@@ -146,6 +147,22 @@ Robot::TaskEvaluation Robot::evaluate_tasks(const std::vector<TaskSpec>& specs, 
 
 // ------------------------------------------------------------------------------------------- Controller
 
+namespace {
+
+std::vector<Task> tasks_of(const ControllerSpec& spec, int nv) {
+  std::vector<Task> tasks;
+  for (const TaskSpec& t : spec.tasks) tasks.push_back(Task::from_spec(t, nv));
+  return tasks;
+}
+
+std::vector<PlaneContact> contacts_of(const ControllerSpec& spec) {
+  std::vector<PlaneContact> contacts;
+  for (const ContactSpec& c : spec.contacts) contacts.push_back(PlaneContact::from_spec(c));
+  return contacts;
+}
+
+}  // namespace
+
 struct Controller::Impl {
   const pinocchio::Model model;  // read by both sides, never written
   ControllerSpec spec;
@@ -163,10 +180,9 @@ struct Controller::Impl {
         spec(s),
         rt(model, spec),
         nonrt_kin(model),
-        nonrt_stack(rt.stack().tasks()),
-        terms(rt.qp().terms_spec()) {
-    for (const ContactSpec& c : spec.contacts) contacts.push_back(PlaneContact::from_spec(c));
-  }
+        nonrt_stack(tasks_of(spec, model.nv)),
+        contacts(contacts_of(spec)),
+        terms(qp_terms_spec(nonrt_stack.tasks(), contacts, spec.settings.wrench_scale)) {}
   void check_state(const ConstRef& q, const ConstRef& v) const {
     if (q.size() != model.nq || v.size() != model.nv)
       throw Error("the state has nq = " + std::to_string(q.size()) + ", nv = " + std::to_string(v.size()) +

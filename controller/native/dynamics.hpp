@@ -10,7 +10,7 @@
 
 #include "contacts.hpp"
 #include "kinematics.hpp"
-#include "snapshot.hpp"
+#include "qp_terms.hpp"
 #include "tasks.hpp"
 
 namespace wbc {

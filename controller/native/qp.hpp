@@ -13,7 +13,7 @@
 
 #include "contacts.hpp"
 #include "outputs.hpp"
-#include "snapshot.hpp"
+#include "qp_terms.hpp"
 #include "tasks.hpp"
 
 namespace wbc {

@@ -43,14 +43,4 @@ struct DynamicsSnapshot {
 
 using SnapshotPtr = std::shared_ptr<const DynamicsSnapshot>;
 
-// What the QP's weight-independent terms need besides the snapshot (qp_terms.py's arguments).
-struct QpTermsSpec {
-  std::vector<int> amend;  // indices of the amendable task rows in the stacked task vector
-  Eigen::MatrixXd cc;      // C_c (11N × c): the stacked contact rows of eq. 15
-  Eigen::VectorXd pf;      // diag(S_fᵀ W S_f) (c,): the contact cost's selection and scaling
-};
-
-// qp_terms.py: the QpTerms of a snapshot (T from its t_tasks columns and t_w).
-void compute_qp_terms(const DynamicsSnapshot& snap, const QpTermsSpec& spec, QpTerms& out);
-
 }  // namespace wbc

@@ -80,7 +80,7 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     rec = Recorder(n, asm.tasks, robot.k, 6 * len(asm.contacts))
     state = sim.state()
     asm.targets.hold(ctl.hold_targets(state.q, state.v))
-    com0 = ctl.kin_rt.com()[2]
+    com0 = ctl.com()[2]
     com_index = com_task_index(asm.tasks)
     fell = False
     worker = None
@@ -127,7 +127,7 @@ def _loop(
         sim.apply(out.torque)
         sim.step()
         meas = sim.stacked_wrenches(frames)
-        com = ctl.kin_rt.com()  # at the state this tick controlled, like the task errors
+        com = ctl.com()  # at the state this tick controlled, like the task errors
         com_target = targets[com_index].values[0] if com_index is not None else None
         rec.record(state.t, out, meas, com, com_target, nonrt_ms, tick - snap.tick)
         if has_fallen(com, com0, sim):

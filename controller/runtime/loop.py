@@ -64,7 +64,7 @@ class _Recording:
     def __call__(self, ctx: LoopContext, info: TickInfo) -> None:
         sim, frames = ctx.sim, self.frames
         measured = sim.stacked_wrenches(frames)
-        com = ctx.controller.kin_rt.com()  # at the state this tick controlled (as headless.run records it)
+        com = ctx.controller.com()  # at the state this tick controlled (as headless.run records it)
         if self.com0 is None:
             self.com0 = float(com[2])
         target = info.targets[self.com_index].values[0] if self.com_index is not None else None

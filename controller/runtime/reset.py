@@ -12,5 +12,5 @@ def stand(ctx: LoopContext) -> str:
     state = sim.state()
     gen.hold(ctl.hold_targets(state.q, state.v))
     gen.clear_motions()
-    ctl.qp.reset()
+    ctl.reset()
     return "reset to the standing posture, targets held, scenario stopped"

@@ -26,6 +26,8 @@ Array = NDArray[np.float64]
 
 #: Fields copied from the template instead of transported (they depend only on the task list).
 STATIC_FIELDS: tuple[str, ...] = ("task_slices",)
+#: Fields that stay in the process that computed the snapshot (the decoded one has None there).
+LOCAL_FIELDS: tuple[str, ...] = ("native",)
 _KINDS = ("int", "bool", "array", "arrays", "bools")
 
 
@@ -76,7 +78,7 @@ class SnapshotCodec:
         fields: list[_Field] = []
         offset = 0
         for f in dataclasses.fields(DynamicsSnapshot):
-            if f.name in STATIC_FIELDS:
+            if f.name in STATIC_FIELDS or f.name in LOCAL_FIELDS:
                 continue
             kind, shapes, size = _classify(f.name, getattr(template, f.name))
             fields.append(_Field(f.name, kind, offset, shapes, size))

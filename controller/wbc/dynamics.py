@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,6 +63,9 @@ class DynamicsSnapshot:
         compute_ns: wall time of the computation [ns].
         qp_terms: the QP's weight-independent matrices at this snapshot (``qp_terms.QpTerms``), added
             on the non-RT side by ``WholeBodyController.snapshot``; () when not computed.
+        native: the native core's own copy of this snapshot (``controller._native.DynamicsSnapshot``, with its
+            QP terms) when the native backend computed or adopted it; None otherwise. It never crosses
+            processes (``snapshot_codec.LOCAL_FIELDS``).
     """
 
     tick: int
@@ -80,6 +84,7 @@ class DynamicsSnapshot:
     w_rank: int
     compute_ns: int
     qp_terms: tuple[Array, ...] = ()
+    native: Any = field(default=None, compare=False, repr=False)
 
 
 def task_slices(tasks: Sequence[Task]) -> tuple[slice, ...]:

@@ -148,3 +148,146 @@ def contact_spec(contact: PlaneContact) -> Any:
 def robot(model: pin.Model) -> Any:
     """A native ``Robot`` (the model alone, with the algorithms the tests compare) built from ``model``."""
     return load().Robot(model_spec(model))
+
+
+#: Backends of the controller: the native core (C++) or the Python reference.
+BACKENDS: tuple[str, ...] = ("native", "python")
+#: proxsuite's QPSolverOutput names in the order of its C++ enum (the native step reports the index).
+QP_STATUS_NAMES: tuple[str, ...] = (
+    "PROXQP_SOLVED",
+    "PROXQP_MAX_ITER_REACHED",
+    "PROXQP_PRIMAL_INFEASIBLE",
+    "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE",
+    "PROXQP_DUAL_INFEASIBLE",
+    "PROXQP_NOT_RUN",
+)
+
+
+def settings_spec(settings: Any) -> Any:
+    """The native ``Settings`` of a ``step.ControllerSettings``."""
+    out = load().Settings()
+    for name in (
+        "decomposition",
+        "resolution",
+        "wrench_cost",
+        "wrench_scale",
+        "qp_eps_abs",
+        "qp_max_iter",
+        "capture_gain",
+        "capture_margin",
+    ):
+        setattr(out, name, getattr(settings, name))
+    return out
+
+
+class NativeBackend:
+    """The native core's controller for one task and contact set: the non-RT snapshot and the RT step.
+
+    ``WholeBodyController`` (``step.py``) owns one when ``settings.backend == "native"`` and hands its ticks
+    to it; its inputs are what the Python step takes, its outputs the same numbers in flat buffers.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        tasks: Sequence[Task],
+        contacts: Sequence[PlaneContact],
+        torque_limit: np.ndarray,
+        task_weights: Sequence[float],
+        contact_weight: float,
+        settings: Any,
+    ) -> None:
+        native = load()
+        spec = native.ControllerSpec()
+        spec.model = model_spec(model)
+        spec.tasks = [task_spec(t) for t in tasks]
+        spec.contacts = [contact_spec(c) for c in contacts]
+        spec.torque_limit = np.asarray(torque_limit, dtype=float)
+        spec.task_weights = [float(h) for h in task_weights]
+        spec.contact_weight = float(contact_weight)
+        spec.settings = settings_spec(settings)
+        self.core = native.Controller(spec)
+        self.tasks = tuple(tasks)
+        offsets = self.core.target_offsets()
+        self._target_plan = [tuple(offsets[4 * i : 4 * i + 4]) for i in range(len(self.tasks))]
+        self.targets = np.empty(self.core.target_size)  # the last packed targets (the step reads them)
+        #: Offsets of torque, torque_raw, reference, xdd_opt, amendment, errors, contact_wrench,
+        #: contact_margin and the size of a step's output buffer.
+        self.step_offsets = tuple(self.core.step_offsets())
+        self._adopted: tuple[object, Any] | None = None  # (a Python-made snapshot, its native handle)
+
+    # ---- snapshots
+    def snapshot(self, q: np.ndarray, tick: int, resolution: str, task_slices: tuple[slice, ...]) -> Any:
+        """The native snapshot at q as a ``DynamicsSnapshot`` (arrays copied out; ``native``: its handle)."""
+        from controller.wbc.dynamics import DynamicsSnapshot
+
+        handle = self.core.snapshot(np.asarray(q, dtype=float), tick, resolution)
+        return DynamicsSnapshot(
+            tick=int(handle.tick),
+            q=np.asarray(handle.q),
+            task_slices=task_slices,
+            jbar_c_t=handle.jbar_c_t,
+            lambda_c=handle.lambda_c,
+            jbar_c_t_s=handle.jbar_c_t_s,
+            j_phi=handle.j_phi,
+            j_jbar_c=handle.j_jbar_c,
+            t_tasks=handle.t_tasks,
+            t_w=handle.t_w,
+            grasp=handle.grasp,
+            lambdas=tuple(handle.lambdas),
+            task_full_rank=tuple(bool(f) for f in handle.task_full_rank),
+            w_rank=int(handle.w_rank),
+            compute_ns=int(handle.compute_ns),
+            qp_terms=(handle.t_rho, handle.e, handle.pe, handle.epe, handle.c_contact),
+            native=handle,
+        )
+
+    def handle(self, snap: Any) -> Any:
+        """The native copy of ``snap``: its own, or adopted once from its arrays (Python's, a worker's)."""
+        if snap.native is not None:
+            return snap.native
+        if self._adopted is not None and self._adopted[0] is snap:
+            return self._adopted[1]
+        copy = load().DynamicsSnapshot()
+        copy.tick = int(snap.tick)
+        copy.q = np.asarray(snap.q, dtype=float)
+        for name in ("jbar_c_t", "lambda_c", "jbar_c_t_s", "j_phi", "j_jbar_c", "t_tasks", "t_w", "grasp"):
+            setattr(copy, name, np.asarray(getattr(snap, name), dtype=float))
+        copy.lambdas = [np.asarray(m, dtype=float) for m in snap.lambdas]
+        copy.task_full_rank = [bool(f) for f in snap.task_full_rank]
+        copy.w_rank = int(snap.w_rank)
+        copy.compute_ns = int(snap.compute_ns)
+        handle = self.core.adopt(copy)
+        self._adopted = (snap, handle)
+        return handle
+
+    # ---- targets and values
+    def values(self, flat: np.ndarray) -> list[np.ndarray]:
+        """Part values in the flat layout of a target's value slots → one array per part (rotations 3 × 3)."""
+        out, at = [], 0
+        for task in self.tasks:
+            for part in task.parts:
+                if part.rotational:
+                    out.append(flat[at : at + 9].reshape(3, 3))
+                    at += 9
+                else:
+                    out.append(flat[at : at + part.dim])
+                    at += part.dim
+        return out
+
+    def pack(self, targets: Sequence[Any]) -> np.ndarray:
+        """Targets (``TaskTarget`` per task) into the flat vector of native/tasks.hpp's TargetLayout."""
+        out = self.targets
+        for task, target, (values, velocity, acceleration, force) in zip(
+            self.tasks, targets, self._target_plan, strict=True
+        ):
+            at = values
+            for value in target.values:
+                flat = np.asarray(value, dtype=float).reshape(-1)  # a rotation row-major
+                out[at : at + flat.size] = flat
+                at += flat.size
+            out[velocity : velocity + task.full_dim] = target.velocity
+            out[acceleration : acceleration + task.full_dim] = target.acceleration
+            if task.is_force:
+                out[force : force + task.dim] = math.nan if target.force is None else target.force
+        return out

@@ -28,6 +28,7 @@ from controller.wbc.contacts import PlaneContact, stacked_rows
 from controller.wbc.dynamics import DynamicsSnapshot, compute_snapshot
 from controller.wbc.kinematics import Kinematics
 from controller.wbc.linalg import Decomposition
+from controller.wbc.native import BACKENDS, QP_STATUS_NAMES, NativeBackend
 from controller.wbc.qp import TaskOrientedQp
 from controller.wbc.tasks import COM_KINDS, Task, TaskStack, TaskTarget
 
@@ -46,6 +47,7 @@ class ControllerSettings:
     qp_max_iter: int = 200
     capture_gain: float = 0.0  # [1/s] γ of the capture-point limits on the CoM task (capture.py); 0: off
     capture_margin: float = 0.005  # [m] the capture point keeps this far inside the feet's CoP box
+    backend: str = "python"  # native.BACKENDS: the native core (C++) or this package (the reference)
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,21 @@ class WholeBodyController:
         self._cc, self._dc = stacked_rows(self.contacts)
         self.task_slices = self.stack.slices
         self._last_torque = np.zeros(self.torque_limit.size)
+        if self.settings.backend not in BACKENDS:
+            raise WbcError(f"unknown backend {self.settings.backend!r}; backends are: {', '.join(BACKENDS)}")
+        #: The native core running the snapshot and the step (backend "native"), or None (this package's).
+        self.native: NativeBackend | None = None
+        if self.settings.backend == "native":
+            self.native = NativeBackend(
+                model,
+                self.tasks,
+                self.contacts,
+                self.torque_limit,
+                task_weights,
+                contact_weight,
+                self.settings,
+            )
+        self._native_stepped = False  # the last tick ran on the native core (its kinematics are current)
 
     def _capture_rows_of(self, gain: float) -> tuple[int, ...]:
         """Stacked rows of the CoM task's x and y (the capture-point limits act on them), if enabled."""
@@ -144,18 +161,36 @@ class WholeBodyController:
     def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
         """Change H_i and H_{m+1}."""
         self.qp.set_weights(task_weights, contact_weight)
+        if self.native is not None:
+            self.native.core.set_weights([float(h) for h in task_weights], float(contact_weight))
 
     def set_torque_limit(self, torque_limit: Array) -> None:
         """Change the symmetric torque limits [N·m] (k,)."""
         self.torque_limit = np.asarray(torque_limit, dtype=float)
         self._neg_limit = -self.torque_limit
         self.qp.set_torque_limits(-self.torque_limit, self.torque_limit)
+        if self.native is not None:
+            self.native.core.set_torque_limit(self.torque_limit)
+
+    def set_gains(self, index: int, kp: float | None = None, kv: float | None = None) -> None:
+        """Change k_p [1/s²] and/or k_v [1/s] of task ``index`` (None keeps a gain)."""
+        self.stack.set_gains(index, kp, kv)
+        if self.native is not None:
+            self.native.core.set_gains(index, math.nan if kp is None else kp, math.nan if kv is None else kv)
+
+    def reset(self) -> None:
+        """Forget the QP's warm start (a reset of the robot)."""
+        self.qp.reset()
+        if self.native is not None:
+            self.native.core.reset()
 
     # ---- non-RT ---------------------------------------------------------------------------------------
     def snapshot(self, q: Array, tick: int = 0, resolution: str | None = None) -> DynamicsSnapshot:
         """The contact-constrained dynamics parameters at q with the QP's weight-independent matrices
         (``qp_terms.py``): the non-RT thread's work. ``resolution`` overrides the settings' (pinv)."""
         s = self.settings
+        if self.native is not None:
+            return self.native.snapshot(q, tick, resolution or s.resolution, self.task_slices)
         snap = compute_snapshot(
             self.kin_nonrt, q, self.tasks, self.contacts, tick, s.decomposition, resolution or s.resolution
         )
@@ -169,18 +204,37 @@ class WholeBodyController:
         """Adopt ``snap`` into the QP before the tick that uses it, in the RT thread's slack
         (:meth:`TaskOrientedQp.prepare`); the next :meth:`step` with ``snap`` then costs what a tick that
         keeps its snapshot costs."""
-        self.qp.prepare(snap)
+        if self.native is not None:
+            self.native.core.prepare(self.native.handle(snap))
+        else:
+            self.qp.prepare(snap)
 
     def measure(self, q: Array, v: Array) -> None:
         """Update the RT kinematics at (q, q̇): frames, velocities, drifts, h = b + g."""
         self.kin_rt.update_motion(q, v)
+        self._native_stepped = False
 
     def hold_targets(self, q: Array, v: Array) -> list[TaskTarget]:
         """Targets holding every task at its value at (q, q̇)."""
         self.measure(q, v)
         if self._capture_rows and self._capture is None:  # an error here is a start-up error, not one in
             self._capture = self._support()  # the RT loop (a reset returns to the same stance)
+        if self.native is not None:  # the native side takes its capture region here too
+            self.native.core.hold_targets(q, v, np.empty(self.native.core.target_size))
+        self._native_stepped = False
         return self.stack.hold_targets(self.kin_rt)
+
+    def com(self) -> Array:
+        """The CoM in world [m] (3,) at the state of the last tick (or :meth:`measure`)."""
+        if self._native_stepped and self.native is not None:
+            return self.native.core.com()
+        return self.kin_rt.com()
+
+    def task_values(self) -> list[Array]:
+        """Measured part values of every task at the last tick, task by task, part by part."""
+        if self._native_stepped and self.native is not None:
+            return self.native.values(self.native.core.task_values())
+        return self.stack.flat_values()
 
     def _support(self) -> CaptureRegion:
         """The capture-point region where the robot stands now (after :meth:`measure`)."""
@@ -203,6 +257,8 @@ class WholeBodyController:
     ) -> StepOutput:
         """One RT tick; ``measured=True`` when :meth:`measure` was already called at (q, v)."""
         start = time.perf_counter_ns()
+        if self.native is not None:
+            return self._native_step(q, v, targets, snap, start)
         if not measured:
             self.measure(q, v)
         stack = self.stack
@@ -234,6 +290,35 @@ class WholeBodyController:
             contact_wrench=result.contact_wrench,
             contact_margin=self._dc - self._cc @ result.contact_wrench,
             snapshot_tick=snap.tick,
+            rt_ns=time.perf_counter_ns() - start,
+        )
+
+    def _native_step(
+        self, q: Array, v: Array, targets: Sequence[TaskTarget], snap: DynamicsSnapshot, start: int
+    ) -> StepOutput:
+        """The tick on the native core: the same numbers, computed in C++ into one buffer."""
+        native = self.native
+        assert native is not None
+        flat = native.pack(targets)
+        out = np.empty(native.step_offsets[-1])
+        info = native.core.step(q, v, flat, native.handle(snap), False, out)
+        o = native.step_offsets
+        torque = out[o[0] : o[1]]
+        self._last_torque = torque
+        self._native_stepped = True
+        return StepOutput(
+            torque=torque,
+            torque_raw=out[o[1] : o[2]],
+            qp_ok=bool(info.qp_ok),
+            qp_status=QP_STATUS_NAMES[info.qp_status],
+            qp_iterations=int(info.qp_iterations),
+            reference=out[o[2] : o[3]],
+            xdd_opt=out[o[3] : o[4]],
+            amendment=out[o[4] : o[5]],
+            errors=out[o[5] : o[6]],
+            contact_wrench=out[o[6] : o[7]],
+            contact_margin=out[o[7] : o[8]],
+            snapshot_tick=int(info.snapshot_tick),
             rt_ns=time.perf_counter_ns() - start,
         )
 

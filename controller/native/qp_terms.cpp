@@ -1,7 +1,22 @@
 // controller/wbc/qp_terms.py: the task-oriented QP's matrices that change with the snapshot, not the weights.
-#include "snapshot.hpp"
+#include "qp_terms.hpp"
 
 namespace wbc {
+
+QpTermsSpec qp_terms_spec(const std::vector<Task>& tasks, const std::vector<PlaneContact>& contacts,
+                          const std::string& wrench_scale) {
+  QpTermsSpec spec;
+  int row = 0;
+  for (const Task& t : tasks) {
+    for (int j = 0; j < t.dim(); ++j)
+      if (t.amend) spec.amend.push_back(row + j);
+    row += t.dim();
+  }
+  Eigen::VectorXd d;
+  stacked_rows(contacts, spec.cc, d);
+  spec.pf = wrench_cost_weights(contacts, wrench_scale);
+  return spec;
+}
 
 void compute_qp_terms(const DynamicsSnapshot& snap, const QpTermsSpec& spec, QpTerms& out) {
   const Eigen::Index k = snap.t_tasks.rows();

@@ -22,6 +22,9 @@ _METHOD_HELP = (
     "controller method: proposed (the paper, default), pinv (pseudo-inverse J̃, IV-A-3), "
     "qp (weighted QP-WBC, V-A), hqp (one QP per priority level, V-B)"
 )
+#: ``--backend`` values (``controller.wbc.native.BACKENDS``).
+_BACKENDS = ["native", "python"]
+_BACKEND_HELP = "native (the C++ core) or python (the reference implementation); default: the scenario's"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -38,6 +41,7 @@ def _parser() -> argparse.ArgumentParser:
     h.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
     h.add_argument("--snapshot-every", type=int, help="non-RT snapshot refresh period [ticks]")
     h.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
+    h.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
     h.add_argument(
         "--pipelined",
         action=argparse.BooleanOptionalAction,
@@ -65,6 +69,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--method", choices=_METHODS, default="proposed", help=_METHOD_HELP + "; Table 3 times all of them"
     )
+    b.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
     m = sub.add_parser("compare", help="one scenario with several methods: overlay figures and a table")
     m.add_argument("--scenario", required=True, help="scenario name or path")
     m.add_argument(
@@ -72,6 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     m.add_argument("--weights", help="weight set for every method (default: each method's own)")
     m.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
+    m.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
     m.add_argument(
         "--out", type=Path, default=Path("runs/compare"), help="output directory (default: runs/compare)"
     )
@@ -98,6 +104,7 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--weights", help="weight set name or path")
     c.add_argument("--method", choices=_METHODS, help=_METHOD_HELP)
     c.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
+    c.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
     c.add_argument("--nonrt", choices=["process", "thread"], help="non-RT carrier (default: process)")
     c.add_argument(
         "--rt-priority",
@@ -123,6 +130,7 @@ def _controller(args: argparse.Namespace) -> int:
         weights=args.weights,
         method=args.method,
         decomposition=args.decomposition,
+        backend=args.backend,
         state_rate_hz=args.rate,
         zenoh=args.zenoh,
         listen=args.listen,
@@ -278,7 +286,9 @@ def _bench(args: argparse.Namespace) -> int:
     def progress(message: str) -> None:
         print(f"bench: {message}", file=sys.stderr, flush=True)
 
-    bench, details = run_bench(QUICK if args.quick else FULL, progress=progress, method=args.method)
+    bench, details = run_bench(
+        QUICK if args.quick else FULL, progress=progress, method=args.method, backend=args.backend
+    )
     for path in write_bench(args.out, bench, details):
         print(f"  wrote {path}")
     rt, nonrt = bench["rt_ms"]["by_contacts"]["3"], bench["nonrt_ms"]["by_contacts"]["3"]
@@ -301,7 +311,9 @@ def _compare(args: argparse.Namespace) -> int:
     from controller.runtime.headless import RunOptions
 
     methods = parse_methods(args.methods)
-    options = RunOptions(scenario=args.scenario, weights=args.weights, duration=args.duration)
+    options = RunOptions(
+        scenario=args.scenario, weights=args.weights, duration=args.duration, backend=args.backend
+    )
     results = run_all(
         options, methods, progress=lambda m: print(f"compare: {m}", file=sys.stderr, flush=True)
     )
@@ -321,6 +333,7 @@ def _headless(args: argparse.Namespace) -> int:
         duration=args.duration,
         snapshot_every=args.snapshot_every,
         decomposition=args.decomposition,
+        backend=args.backend,
         pipelined=args.pipelined,
         snapshot_worker=not args.in_process,
     )

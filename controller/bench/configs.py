@@ -110,7 +110,11 @@ def by_tasks_specs() -> tuple[dict[str, ScenarioSpec], ScenarioSpec, RobotModel]
 
 
 def build(
-    spec: ScenarioSpec, robot: RobotModel, decomposition: str | None = None, method: str | None = None
+    spec: ScenarioSpec,
+    robot: RobotModel,
+    decomposition: str | None = None,
+    method: str | None = None,
+    backend: str | None = None,
 ) -> Assembly:
-    """Assemble one configuration (with ``method``, default: proposed)."""
-    return assemble(spec, robot, method=method, decomposition=decomposition)
+    """Assemble one configuration (with ``method``, default: proposed; ``backend``, default: the spec's)."""
+    return assemble(spec, robot, method=method, decomposition=decomposition, backend=backend)

@@ -164,6 +164,7 @@ def run_bench(
     interactive: LoopOptions | None = None,
     progress: Progress = print,
     method: str = "proposed",
+    backend: str | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run every section; return (bench.json, bench_details.json) contents.
 
@@ -172,11 +173,12 @@ def run_bench(
         interactive: Loop options of the interactive section (default: ``LoopOptions()``, paper-1).
         progress: Receives one line per section.
         method: Method of the rt_ms/nonrt_ms and interactive sections (Table 3 always times all of them).
+        backend: Backend of every timed controller ("native" or "python"; None: the scenario's).
     """
     ticks, warmup, reps, seconds = sizes.ticks, sizes.warmup, sizes.reps, sizes.interactive_s
     interactive = dataclasses.replace(interactive or LoopOptions(), duration_s=seconds, paced=True)
     interactive = dataclasses.replace(
-        interactive, source=dataclasses.replace(interactive.source, method=method)
+        interactive, source=dataclasses.replace(interactive.source, method=method, backend=backend)
     )
     details: dict[str, Any] = {
         "ticks": ticks,
@@ -187,7 +189,7 @@ def run_bench(
 
     progress(f"by_contacts: {len(configs.BY_CONTACTS)} configurations × {ticks} ticks")
     specs, wall = configs.by_contacts_specs()
-    variants = {k: configs.build(s, wall, method=method) for k, s in specs.items()}
+    variants = {k: configs.build(s, wall, method=method, backend=backend) for k, s in specs.items()}
     meter = LoadMeter()
     meter.start()
     contacts_t, _ = shadow(configs.build(specs["3"], wall), wall, variants, ticks, warmup)
@@ -201,8 +203,12 @@ def run_bench(
     )
     tspecs, driver, floor = configs.by_tasks_specs()
     timed = (*configs.TABLE3_METHODS, *(() if method in configs.TABLE3_METHODS else (method,)))
-    tvariants = {f"{k}/{m}": configs.build(s, floor, method=m) for k, s in tspecs.items() for m in timed}
-    svd_twin = configs.build(tspecs["5"], floor, decomposition="svd", method=method)
+    tvariants = {
+        f"{k}/{m}": configs.build(s, floor, method=m, backend=backend)
+        for k, s in tspecs.items()
+        for m in timed
+    }
+    svd_twin = configs.build(tspecs["5"], floor, decomposition="svd", method=method, backend=backend)
     meter.start()
     all_t, q_last = shadow(
         configs.build(driver, floor), floor, tvariants, ticks, warmup, twins={f"5/{method}": svd_twin}

@@ -49,6 +49,7 @@ class ControllerSettings:
         weights: Weight set name or file (None: the scenario's default).
         method: Controller method (None: the scenario's).
         decomposition: "cod" or "svd" (None: the scenario's).
+        backend: "native" or "python" (None: the scenario's).
         state_rate_hz: State samples per second [Hz], 1–1000 (rounded to 1000/n).
         zenoh: Zenoh settings file (None: ``config/zenoh/controller.json5``).
         listen: Endpoint to listen on instead of the file's (e.g. ``tcp/127.0.0.1:7500``).
@@ -61,6 +62,7 @@ class ControllerSettings:
     weights: str | None = None
     method: str | None = None
     decomposition: str | None = None
+    backend: str | None = None
     state_rate_hz: float = DEFAULT_STATE_RATE_HZ
     zenoh: Path | None = None
     listen: str | None = None
@@ -77,7 +79,10 @@ class ControllerSettings:
 def load_settings(path: Path) -> ControllerSettings:
     """Read a ``--config`` TOML file (unknown keys rejected with their path)."""
     table = read_toml(path)
-    keys = ("scenario", "weights", "method", "decomposition", "state_rate_hz", "zenoh", "listen", "publisher")
+    keys = (
+        "scenario", "weights", "method", "decomposition", "backend", "state_rate_hz", "zenoh", "listen",
+        "publisher",
+    )  # fmt: skip
     table.only(keys)
     d = ControllerSettings()
     zenoh_file = table.string("zenoh", "")
@@ -86,6 +91,7 @@ def load_settings(path: Path) -> ControllerSettings:
         weights=table.string("weights", "") or None,
         method=table.string("method", "") or None,
         decomposition=table.string("decomposition", "") or None,
+        backend=table.string("backend", "") or None,
         state_rate_hz=table.number("state_rate_hz", d.state_rate_hz, ge=1.0, le=MAX_STATE_RATE_HZ),
         zenoh=(path.parent / zenoh_file) if zenoh_file else None,
         listen=table.string("listen", "") or None,
@@ -109,7 +115,9 @@ class ControllerNode:
     def __init__(self, settings: ControllerSettings, loop_options: LoopOptions) -> None:
         settings.validate()
         self.settings = settings
-        source = AssemblySource(settings.scenario, settings.weights, settings.method, settings.decomposition)
+        source = AssemblySource(
+            settings.scenario, settings.weights, settings.method, settings.decomposition, settings.backend
+        )
         # a diverged sim (MuJoCo resets it to qpos0) is reset to standing and reported as an event
         self.loop = ControlLoop(replace(loop_options, source=source, reset_on_divergence=True))
         asm = self.loop.assembly

@@ -48,6 +48,7 @@ class RunOptions:
     duration: float | None = None
     snapshot_every: int | None = None
     decomposition: str | None = None
+    backend: str | None = None
     pipelined: bool | None = None
     snapshot_worker: bool = True
 
@@ -64,7 +65,7 @@ class RunResult:
 def run(options: RunOptions, progress: Callable[[float, float], None] | None = None) -> RunResult:
     """Simulate a scenario lock-step and summarise it."""
     spec, robot = load_spec(options.scenario)
-    asm = assemble(spec, robot, options.weights, options.method, options.decomposition)
+    asm = assemble(spec, robot, options.weights, options.method, options.decomposition, options.backend)
     duration = spec.duration if options.duration is None else options.duration
     if not (duration > 0 and math.isfinite(duration)):
         raise WbcError(f"--duration must be a positive number of seconds, got {duration}")
@@ -85,7 +86,9 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     fell = False
     worker = None
     if pipelined and options.snapshot_worker:
-        worker = AssemblySource(options.scenario, options.weights, options.method, options.decomposition)
+        worker = AssemblySource(
+            options.scenario, options.weights, options.method, options.decomposition, options.backend
+        )
     snapshots = LockstepSnapshots(ctl, every, pipelined, worker)
     try:
         snapshots.start(state.q)  # the worker's start-up (~1–3 s of imports) is not simulation time
@@ -154,6 +157,7 @@ def make_summary(
         "weights": asm.weights.name,
         "method": asm.method,
         "decomposition": asm.controller.settings.decomposition,
+        "backend": asm.controller.settings.backend,
         "snapshot_every": every,
         "robot": {"name": robot.name, "nv": robot.nv, "actuated": robot.k, "mass_kg": round(robot.mass, 3)},
         "sim_time_s": float(t[-1] + dt) if t.size else 0.0,

@@ -39,6 +39,7 @@ from controller.scenarios.toml_table import read_toml as _read_toml
 from controller.scenarios.weights import builtin_weight_sets, weight_set
 from controller.wbc.contacts import WRENCH_SCALES
 from controller.wbc.linalg import DECOMPOSITIONS
+from controller.wbc.native import BACKENDS
 from controller.wbc.qp import WRENCH_COSTS
 
 # ------------------------------------------------------------------------------------------ torque limits
@@ -242,6 +243,7 @@ def _controller(table: _Table) -> ControllerSpec:
         qp_eps_abs=table.number("qp_eps_abs", d.qp_eps_abs, gt=0.0),
         qp_max_iter=table.integer("qp_max_iter", d.qp_max_iter),
         method=table.string("method", d.method, METHODS),
+        backend=table.string("backend", d.backend, BACKENDS),
         capture_gain=table.number("capture_gain", d.capture_gain, ge=0.0),
         capture_margin=table.number("capture_margin", d.capture_margin, ge=0.0),
         cop_backoff=table.number("cop_backoff", d.cop_backoff, ge=0.0),

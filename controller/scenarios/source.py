@@ -16,14 +16,16 @@ class AssemblySource:
         weights: Weight set name or file (None: the scenario's default).
         method: Controller method (None: the scenario's).
         decomposition: "cod" or "svd" (None: the scenario's).
+        backend: "native" or "python" (None: the scenario's).
     """
 
     scenario: str = "paper-1"
     weights: str | None = None
     method: str | None = None
     decomposition: str | None = None
+    backend: str | None = None
 
     def build(self) -> Assembly:
         """Load the scenario and assemble its controller (validates everything, raises WbcError)."""
         spec, robot = load_spec(self.scenario)
-        return assemble(spec, robot, self.weights, self.method, self.decomposition)
+        return assemble(spec, robot, self.weights, self.method, self.decomposition, self.backend)

@@ -9,6 +9,7 @@
 
 #include "controller.hpp"
 #include "errors.hpp"
+#include "linalg.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -221,4 +222,60 @@ NB_MODULE(_native, m) {
       .def_prop_ro("qp_n_var", &wbc::Controller::qp_n_var)
       .def_prop_ro("qp_retries", &wbc::Controller::qp_retries)
       .def_prop_ro("qp_cost_scale", &wbc::Controller::qp_cost_scale);
+
+  // ---- native-snapshot: linalg.hpp as module functions, for the tests that compare them
+  // with controller/wbc/linalg.py (inputs copied to column-major as needed).
+  using MatRef = Eigen::Ref<const Eigen::MatrixXd>;
+  nb::class_<wbc::RankRevealing>(m, "RankRevealing")
+      .def_ro("rank", &wbc::RankRevealing::rank)
+      .def_ro("pinv", &wbc::RankRevealing::pinv)
+      .def_ro("null_basis", &wbc::RankRevealing::null_basis)
+      .def_ro("range_basis", &wbc::RankRevealing::range_basis);
+  m.def(
+      "cod",
+      [](const MatRef& y, double rtol) {
+        wbc::RankRevealing out;
+        wbc::cod(y, out, rtol);
+        return out;
+      },
+      "y"_a, "rtol"_a = wbc::kDefaultRtol, Release());
+  m.def(
+      "cod_symmetric",
+      [](const MatRef& w, double rtol) {
+        wbc::RankRevealing out;
+        wbc::cod_symmetric(w, out, rtol);
+        return out;
+      },
+      "w"_a, "rtol"_a = wbc::kDefaultRtol, Release());
+  m.def(
+      "svd_rank_revealing",
+      [](const MatRef& y, double rtol) {
+        wbc::RankRevealing out;
+        wbc::svd_rank_revealing(y, out, rtol);
+        return out;
+      },
+      "y"_a, "rtol"_a = wbc::kDefaultRtol, Release());
+  m.def(
+      "rank_revealing",
+      [](const MatRef& y, const std::string& decomposition, double rtol, bool symmetric) {
+        wbc::RankRevealing out;
+        wbc::rank_revealing(y, decomposition, out, rtol, symmetric);
+        return out;
+      },
+      "y"_a, "decomposition"_a = "cod", "rtol"_a = wbc::kDefaultRtol, "symmetric"_a = false, Release());
+  // (inverse, full_rank); scale None: no absolute test (linalg.spd_inverse's scale=None)
+  m.def(
+      "spd_inverse",
+      [](const MatRef& a, const std::string& decomposition, double rcond, const nb::object& scale) {
+        const double s = scale.is_none() ? -1.0 : nb::cast<double>(scale);
+        Eigen::MatrixXd inverse(a.rows(), a.rows());
+        bool full = false;
+        {
+          nb::gil_scoped_release release;
+          full = wbc::spd_inverse(a, decomposition, inverse, rcond, s);
+        }
+        return nb::make_tuple(nb::cast(std::move(inverse)), full);
+      },
+      "m"_a, "decomposition"_a = "cod", "rcond"_a = wbc::kDefaultRcond, "scale"_a = nb::none());
+  // ---- end native-snapshot
 }

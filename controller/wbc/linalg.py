@@ -71,8 +71,8 @@ def cod(y: Array, rtol: float = DEFAULT_RTOL) -> RankRevealing:
     qr, jpvt, tau, _work, info = lapack.dgeqp3(y)
     if info != 0:
         raise WbcError(f"LAPACK dgeqp3 failed with info={info} on a {m}×{n} matrix")
+    _require_finite(qr, m, n)  # all of it: a wide matrix's column that is never a pivot stays out of diag(R)
     diag = np.abs(np.diagonal(qr))
-    _require_finite(diag, m, n)
     if diag.size == 0 or diag[0] == 0.0:
         return RankRevealing(0, np.zeros((n, m)), np.eye(n), np.zeros((m, 0)))
     r = int(np.count_nonzero(diag > rtol * diag[0]))
@@ -129,14 +129,16 @@ def cod_symmetric(w: Array, rtol: float = DEFAULT_RTOL) -> RankRevealing:
     return RankRevealing(r, q1 @ c_inv_q1t, q_full[:, r:], q1)
 
 
-def _require_finite(r_diagonal: Array, m: int, n: int) -> None:
-    """Raise a clear error when the pivoted R of an m × n matrix has a NaN or infinite diagonal entry.
+def _require_finite(values: Array, m: int, n: int) -> None:
+    """Raise a clear error when ``values`` computed from an m × n matrix have a NaN or infinite entry.
 
-    Householder QR carries any non-finite input entry into the diagonal of R (the residual norm of its
-    column), so this ~1 µs test on R's diagonal sees every non-finite input; without it NaN input gave a
-    NaN "pseudo-inverse" of some rank and infinite input a LAPACK argument error.
+    Householder QR carries any non-finite input entry of a square matrix into the diagonal of R (the residual
+    norm of its column), so this ~1 µs test on R's diagonal sees every non-finite input; a wide matrix's
+    non-finite column need never become a pivot (its norm loses every comparison), so there the whole
+    factored array is tested (the first reflection spreads it into R's first row). Without the test NaN
+    input gave a NaN "pseudo-inverse" of some rank and infinite input a LAPACK argument error.
     """
-    if not math.isfinite(float(r_diagonal.sum())):
+    if not math.isfinite(float(values.sum())):
         raise WbcError(
             f"cannot factor a {m}×{n} matrix with non-finite entries (NaN or inf): the robot state or the "
             "model it was computed from is not finite"
@@ -177,9 +179,19 @@ def _pad_columns(a: Array, n: int) -> Array:
 
 
 def svd_rank_revealing(y: Array, rtol: float = DEFAULT_RTOL) -> RankRevealing:
-    """The SVD twin of :func:`cod` (the conventional OS-WBC route the paper compares against)."""
+    """The SVD twin of :func:`cod` (the conventional OS-WBC route the paper compares against).
+
+    Raises:
+        WbcError: If ``y`` has a NaN or infinite entry (as :func:`cod` does: numpy's SVD fails on NaN and
+            returns NaN singular values, hence rank 0, for inf), or the SVD does not converge.
+    """
     m, n = y.shape
-    u, s, vt = np.linalg.svd(y, full_matrices=True)
+    try:
+        u, s, vt = np.linalg.svd(y, full_matrices=True)
+    except np.linalg.LinAlgError as exc:
+        _require_finite(np.array([y.sum()]), m, n)
+        raise WbcError(f"the SVD of a {m}×{n} matrix did not converge") from exc
+    _require_finite(s, m, n)
     if s.size == 0 or s[0] == 0.0:
         return RankRevealing(0, np.zeros((n, m)), np.eye(n), np.zeros((m, 0)))
     r = int(np.count_nonzero(s > rtol * s[0]))

@@ -1,0 +1,178 @@
+"""The native factorisations (controller/native/linalg.cpp) against the Python reference
+(controller/wbc/linalg.py) and numpy's SVD and pseudo-inverse. A native result is never compared only with
+itself.
+
+- linalg: COD, its symmetric variant and the SVD twin on random and rank-deficient inputs (rank, Y⁺, the
+  null space and range projectors); spd_inverse's decisions on SPD, singular, tiny and ill-conditioned
+  matrices; the same WbcError messages for NaN/inf input and an unknown decomposition.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+from controller.errors import WbcError
+from controller.wbc import linalg, native
+
+_native = native.load()
+
+#: Factorisations of well-separated random matrices, relative to the largest entry.
+LINALG_TOL = 1e-10
+
+
+def assert_close(
+    ours: np.ndarray, reference: np.ndarray, tol: float, what: str = "", scale: float | None = None
+) -> None:
+    """``ours`` equals ``reference`` to ``tol`` relative to ``scale``: by default the reference's largest
+    entry (1 for a zero one); 1 for projectors and orthonormality."""
+    ours, reference = np.asarray(ours), np.asarray(reference)
+    assert ours.shape == reference.shape, what
+    if scale is None:
+        scale = float(np.abs(reference).max(initial=0.0)) or 1.0
+    np.testing.assert_allclose(ours, reference, rtol=0.0, atol=tol * scale, err_msg=what)
+
+
+# ---- linalg ---------------------------------------------------------------------------------------------
+
+
+def low_rank(rng: np.random.Generator, m: int, n: int, r: int) -> np.ndarray:
+    return rng.normal(size=(m, r)) @ rng.normal(size=(r, n))
+
+
+SHAPES = [(28, 28, 28), (28, 28, 16), (6, 28, 5), (6, 28, 6), (30, 12, 7), (30, 12, 12), (1, 1, 1), (3, 5, 0)]
+
+
+@pytest.mark.parametrize(("m", "n", "r"), SHAPES)
+def test_cod_equals_the_python_cod_and_numpys_svd(m: int, n: int, r: int) -> None:
+    """Y⁺, the projectors onto null(Y) and range(Y) and the rank of the native COD equal numpy's SVD route
+    (np.linalg.pinv at the same relative threshold) and linalg.cod's; the bases are orthonormal."""
+    rng = np.random.default_rng(100 * m + n + r)
+    y = low_rank(rng, m, n, r) if r else np.zeros((m, n))
+    ours, python = _native.cod(y), linalg.cod(y)
+    assert ours.rank == python.rank == np.linalg.matrix_rank(y) == r
+    pinv = np.linalg.pinv(y, rcond=linalg.DEFAULT_RTOL)
+    assert_close(ours.pinv, pinv, LINALG_TOL, "Y⁺ vs numpy")
+    assert_close(ours.pinv, python.pinv, LINALG_TOL, "Y⁺ vs linalg.cod")
+    null = np.asarray(ours.null_basis)
+    assert null.shape == (n, n - r)
+    assert_close(null.T @ null, np.eye(n - r), LINALG_TOL, "V₂ orthonormal", scale=1.0)
+    assert_close(null @ null.T, np.eye(n) - pinv @ y, LINALG_TOL, "null projector", scale=1.0)
+    rng_basis = np.asarray(ours.range_basis)
+    assert rng_basis.shape == (m, r)
+    assert_close(rng_basis @ rng_basis.T, y @ pinv, LINALG_TOL, "range projector", scale=1.0)
+
+
+@pytest.mark.parametrize(("n", "r"), [(28, 16), (28, 28), (12, 12), (12, 1), (28, 22)])
+@pytest.mark.parametrize("decomposition", ["cod", "svd"])
+def test_symmetric_factorisations_equal_python_and_numpy(n: int, r: int, decomposition: str) -> None:
+    """The PSD route (W = S Φ Sᵀ, a rank-deficient Λ_{i|p}⁻¹): cod_symmetric / the SVD twin against numpy's
+    hermitian pseudo-inverse and linalg.rank_revealing(symmetric=True)."""
+    rng = np.random.default_rng(n * r)
+    root = rng.normal(size=(n, r)) * np.logspace(0, -3, r)  # singular values over six decades
+    w = root @ root.T
+    ours = _native.rank_revealing(w, decomposition, symmetric=True)
+    python = linalg.rank_revealing(w, decomposition, symmetric=True)  # type: ignore[arg-type]
+    assert ours.rank == python.rank == r
+    pinv = np.linalg.pinv(w, rcond=linalg.DEFAULT_RTOL, hermitian=True)
+    tol = 1e-8  # cond(W) ~ 1e6 here
+    assert_close(ours.pinv, pinv, tol, "W⁺ vs numpy")
+    assert_close(ours.pinv, python.pinv, tol, "W⁺ vs linalg")
+    null = np.asarray(ours.null_basis)
+    assert_close(null @ null.T, np.eye(n) - pinv @ w, tol, "N_w projector", scale=1.0)
+    if decomposition == "cod":
+        assert_close(_native.cod_symmetric(w).pinv, ours.pinv, 0.0, "cod_symmetric is rank_revealing's")
+
+
+@pytest.mark.parametrize(("m", "n", "r"), SHAPES)
+def test_svd_twin_equals_pythons(m: int, n: int, r: int) -> None:
+    rng = np.random.default_rng(7 * m + n + r)
+    y = low_rank(rng, m, n, r) if r else np.zeros((m, n))
+    ours, python = _native.svd_rank_revealing(y), linalg.svd_rank_revealing(y)
+    assert ours.rank == python.rank == r
+    assert_close(ours.pinv, python.pinv, LINALG_TOL)
+    assert_close(
+        ours.null_basis @ ours.null_basis.T, python.null_basis @ python.null_basis.T, LINALG_TOL, scale=1
+    )
+    assert_close(
+        ours.range_basis @ ours.range_basis.T, python.range_basis @ python.range_basis.T, LINALG_TOL, scale=1
+    )
+
+
+def spd_cases() -> Iterator[tuple[str, str, np.ndarray, float | None]]:
+    """(kind, name, matrix, scale) for spd_inverse: every branch of its decisions."""
+    rng = np.random.default_rng(11)
+    for d in (1, 3, 6, 12, 28):
+        root = rng.normal(size=(d, d))
+        spd = root @ root.T + 0.1 * np.eye(d)
+        yield "spd", f"spd {d}", spd, float(np.trace(spd))
+        yield "spd", f"spd {d}, no scale", spd, None
+        yield "tiny", f"tiny {d}", 1e-31 * spd, float(np.trace(spd))  # a blocked task: zero map
+        if d > 1:
+            low = rng.normal(size=(d, d - 1))
+            yield "singular", f"singular {d}", low @ low.T, None  # Cholesky fails or a tiny last pivot
+            yield "singular", f"singular {d}, scaled", low @ low.T, float(np.trace(low @ low.T))
+            u, _ = np.linalg.qr(rng.normal(size=(d, d)))
+            for tiny in (1e-7, 1e-16):  # Cholesky's pivot ratio ~√tiny either side of √rcond = 1e-5
+                s = np.append(np.logspace(0, -3, d - 1), tiny)
+                yield "conditioned", f"cond {d} {tiny:g}", (u * s) @ u.T, None
+            asym = spd.copy()
+            asym[0, -1] += 1e-3  # dpotrf reads the upper triangle; the fallback (m + mᵀ)/2
+            yield "asymmetric", f"asymmetric {d}", asym, None
+    yield "empty", "empty", np.zeros((0, 0)), None
+
+
+@pytest.mark.parametrize("decomposition", ["cod", "svd"])
+def test_spd_inverse_makes_the_pythons_decisions(decomposition: str) -> None:
+    """Same full-rank decision as linalg.spd_inverse on every case and the same (pseudo-)inverse; numpy's
+    inverse where Cholesky is clean."""
+    decisions = set()
+    for kind, name, m, scale in spd_cases():
+        inv, full = _native.spd_inverse(m, decomposition, scale=scale)
+        ref, ref_full = linalg.spd_inverse(m, decomposition, scale=scale)  # type: ignore[arg-type]
+        assert full == ref_full, name
+        decisions.add((kind, full))
+        tol = 1e-7 if kind == "conditioned" or not full else 1e-9  # cond up to 1e7
+        assert_close(inv, ref, tol, name)
+        if full and m.size:  # Cholesky reads the upper triangle
+            assert_close(inv, np.linalg.inv(np.triu(m) + np.triu(m, 1).T), 10 * tol, name)
+    assert {("spd", True), ("tiny", False), ("singular", False), ("empty", True)} <= decisions
+    assert {("conditioned", True), ("conditioned", False)} <= decisions
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_non_finite_input_raises_the_pythons_error(value: float) -> None:
+    """A corrupt state is a WbcError with the Python's message, in every factorisation."""
+    bad = np.eye(4)
+    bad[2, 2] = value
+    rect = np.ones((3, 5))
+    rect[1, 4] = value
+    calls: list[tuple[Callable[..., Any], Callable[..., Any], np.ndarray]] = [
+        (_native.cod, linalg.cod, rect),
+        (_native.cod_symmetric, linalg.cod_symmetric, bad),
+        (_native.svd_rank_revealing, linalg.svd_rank_revealing, rect),
+        (
+            lambda m: _native.spd_inverse(m, "cod", scale=4.0),
+            lambda m: linalg.spd_inverse(m, "cod", scale=4.0),
+            bad,
+        ),
+        (lambda m: _native.spd_inverse(m, "svd"), lambda m: linalg.spd_inverse(m, "svd"), bad),
+    ]
+    for ours, python, m in calls:
+        with pytest.raises(WbcError, match="non-finite") as reference:
+            python(m)
+        with pytest.raises(WbcError) as got:
+            ours(m)
+        assert str(got.value) == str(reference.value)
+
+
+def test_unknown_decomposition_raises_the_pythons_error() -> None:
+    with pytest.raises(WbcError) as reference:
+        linalg.rank_revealing(np.eye(3), "qr")  # type: ignore[arg-type]
+    with pytest.raises(WbcError) as got:
+        _native.rank_revealing(np.eye(3), "qr")
+    assert str(got.value) == str(reference.value)
+    assert "allowed: cod, svd" in str(got.value)

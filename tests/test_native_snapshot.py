@@ -1,22 +1,30 @@
-"""The native factorisations (controller/native/linalg.cpp) against the Python reference
-(controller/wbc/linalg.py) and numpy's SVD and pseudo-inverse. A native result is never compared only with
-itself.
+"""The native factorisations and priority maps (controller/native/linalg.cpp, priority.cpp) against the
+Python reference (controller/wbc/linalg.py, priority.py) and numpy's SVD and pseudo-inverse. A native result
+is never compared only with itself.
 
 - linalg: COD, its symmetric variant and the SVD twin on random and rank-deficient inputs (rank, Y⁺, the
   null space and range projectors); spd_inverse's decisions on SPD, singular, tiny and ill-conditioned
   matrices; the same WbcError messages for NaN/inf input and an unknown decomposition.
+- priority_maps on the inputs the Python snapshot hands it, for paper-1's stack (Table 1 + posture), paper-3's
+  (a conflicting task) and a task blocked by its contact, and on synthetic stacks that take each branch of the
+  stacked Cholesky (a failing leading minor, the pivot-ratio and the absolute tests).
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 import pytest
 
+import controller.wbc.dynamics as dynamics
 from controller.errors import WbcError
-from controller.wbc import linalg, native
+from controller.wbc import linalg, native, priority
+from controller.wbc.dynamics import compute_snapshot
+from controller.wbc.kinematics import Kinematics
+from tests.test_oracles import BLOCKED, TABLE1, TABLE2, make_contacts, make_tasks, random_state
 
 _native = native.load()
 
@@ -176,3 +184,119 @@ def test_unknown_decomposition_raises_the_pythons_error() -> None:
         _native.rank_revealing(np.eye(3), "qr")
     assert str(got.value) == str(reference.value)
     assert "allowed: cod, svd" in str(got.value)
+
+
+# ---- priority maps ------------------------------------------------------------------------------------
+
+
+def priority_inputs(robot: Any, tasks: list[Any], contacts: list[Any], q: np.ndarray, **kwargs: Any) -> tuple:
+    """The arguments the Python snapshot hands priority_maps at q (recorded from compute_snapshot)."""
+    seen: list[tuple[tuple, dict]] = []
+    original = dynamics.priority_maps
+
+    def recording(*args: Any, **kw: Any) -> Any:
+        seen.append((args, kw))
+        return original(*args, **kw)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(dynamics, "priority_maps", recording)
+        compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts, **kwargs)
+    ((args, kw),) = seen
+    return args, kw
+
+
+def bounds_of(slices: tuple[slice, ...]) -> list[int]:
+    return [0, *(s.stop for s in slices)]
+
+
+def assert_same_maps(args: tuple, scales: list[float] | None) -> priority.PriorityMaps:
+    m_all, jt_all, slices, w, is_force, decomposition = args
+    python = priority.priority_maps(m_all, jt_all, slices, w, is_force, decomposition, scales=scales)
+    ours = _native.priority_maps(
+        m_all, jt_all, bounds_of(slices), w, list(is_force), decomposition, [] if scales is None else scales
+    )
+    assert ours.stacked == python.stacked
+    assert tuple(ours.full_rank) == python.full_rank
+    assert_close(ours.t_all, python.t_all, 1e-10, "T")
+    for i, (lam, ref) in enumerate(zip(ours.lambdas, python.lambdas, strict=True)):
+        assert_close(lam, ref, 1e-10, f"Λ_{i + 1}|p")
+    return python
+
+
+@pytest.fixture(scope="module")
+def wall_robot() -> Any:
+    from controller.robot.model import load_robot
+
+    return load_robot("wall")
+
+
+STACKS = {
+    # paper-1: Table 1 + posture on three contacts; the stacked Cholesky takes T1–T5, the posture recurses
+    "paper-1": ([*TABLE1, ("posture", "posture", "", ())], ("lsole", "rsole", "lpalm"), 5),
+    # paper-3: Table 2 on the feet; lhand conflicts with lelbow: the recursion from lhand on
+    "paper-3": (TABLE2, ("lsole", "rsole"), 2),
+    # a position task on a contact frame: blocked (zero map), the recursion from it on
+    "blocked": (BLOCKED, ("lsole", "rsole"), 1),
+}
+
+
+@pytest.mark.parametrize("stack", list(STACKS))
+@pytest.mark.parametrize("decomposition", ["cod", "svd"])
+def test_priority_maps_equal_pythons_on_the_paper_stacks(
+    wall_robot: Any, stack: str, decomposition: str
+) -> None:
+    """T_i, Λ_{i|p}, the rank decisions and the stacked count equal priority.py's, with and without the
+    absolute (scale) test, at seeded random states."""
+    spec, frames, expected_stacked = STACKS[stack]
+    tasks, contacts = make_tasks(wall_robot, spec), make_contacts(wall_robot, frames)
+    for seed in range(4):
+        q, _ = random_state(wall_robot, 11 if stack == "blocked" else seed)
+        args, kw = priority_inputs(wall_robot, tasks, contacts, q, decomposition=decomposition)
+        python = assert_same_maps(args, kw["scales"])
+        assert python.stacked == expected_stacked
+        assert_same_maps(args, None)
+    if stack == "blocked":
+        assert python.full_rank == (True, False, True)
+    if stack != "paper-1":
+        assert not all(python.full_rank)
+
+
+def synthetic_stack(rng: np.random.Generator, dims: list[int], k: int = 12) -> tuple[np.ndarray, ...]:
+    root = rng.normal(size=(k, k))
+    w = root @ root.T + np.eye(k)
+    jt = rng.normal(size=(sum(dims), k))
+    m_all = rng.normal(size=(sum(dims), k))
+    return m_all, jt, w
+
+
+@pytest.mark.parametrize(
+    "case", ["independent", "zero-task", "duplicate-rows", "tiny-task", "force", "force-last", "one-task"]
+)
+def test_priority_maps_branches_on_synthetic_stacks(case: str) -> None:
+    """Each branch of the stacked prefix (dpotrf's failing leading minor, the pivot ratio, the absolute test)
+    and force tasks (P_i = I, J̃_{i|p}ᵀ as the core), native vs priority.py."""
+    rng = np.random.default_rng(sum(map(ord, case)))
+    dims = [3, 2, 4, 3] if case != "one-task" else [5]
+    m_all, jt, w = synthetic_stack(rng, dims)
+    bounds = np.cumsum([0, *dims])
+    slices = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(bounds))
+    force = [False] * len(dims)
+    scales: list[float] | None = None
+    if case == "zero-task":  # task 2's rows exactly zero: dpotrf stops at its first pivot (info > 0)
+        jt[slices[1]] = 0.0
+    elif case == "duplicate-rows":  # task 3 repeats task 1's rows: a rounding-sized pivot
+        jt[slices[2]][:3] = jt[slices[0]]
+    elif case == "tiny-task":  # task 3 uniformly tiny: the absolute test against its scale
+        jt[slices[2]] *= 1e-9
+        scales = [float(np.sum(jt[s] ** 2)) * 1e12 for s in slices]
+    elif case == "force":
+        force = [False, True, False, True]
+    elif case == "force-last":
+        force = [True, False, False, True]
+        jt[slices[2]][:3] = jt[slices[0]]
+    args = (m_all, jt, slices, w, force, "cod")
+    python = assert_same_maps(args, scales)
+    if case == "independent":
+        assert python.stacked == 4
+    if case in ("zero-task", "duplicate-rows", "tiny-task"):
+        assert python.stacked < 4 and not all(python.full_rank)

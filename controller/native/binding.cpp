@@ -10,6 +10,7 @@
 #include "controller.hpp"
 #include "errors.hpp"
 #include "linalg.hpp"
+#include "priority.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -223,8 +224,8 @@ NB_MODULE(_native, m) {
       .def_prop_ro("qp_retries", &wbc::Controller::qp_retries)
       .def_prop_ro("qp_cost_scale", &wbc::Controller::qp_cost_scale);
 
-  // ---- native-snapshot: linalg.hpp as module functions, for the tests that compare them
-  // with controller/wbc/linalg.py (inputs copied to column-major as needed).
+  // ---- native-snapshot: linalg.hpp and priority.hpp as module functions, for the tests that compare them
+  // with controller/wbc/linalg.py and priority.py (inputs copied to column-major as needed).
   using MatRef = Eigen::Ref<const Eigen::MatrixXd>;
   nb::class_<wbc::RankRevealing>(m, "RankRevealing")
       .def_ro("rank", &wbc::RankRevealing::rank)
@@ -277,5 +278,21 @@ NB_MODULE(_native, m) {
         return nb::make_tuple(nb::cast(std::move(inverse)), full);
       },
       "m"_a, "decomposition"_a = "cod", "rcond"_a = wbc::kDefaultRcond, "scale"_a = nb::none());
+  nb::class_<wbc::PriorityMaps>(m, "PriorityMaps")
+      .def_ro("t_all", &wbc::PriorityMaps::t_all)
+      .def_ro("lambdas", &wbc::PriorityMaps::lambdas)
+      .def_ro("full_rank", &wbc::PriorityMaps::full_rank)
+      .def_ro("stacked", &wbc::PriorityMaps::stacked);
+  // bounds: the task row offsets (m + 1); scales: [] for priority.py's scales=None
+  m.def(
+      "priority_maps",
+      [](const MatRef& m_all, const MatRef& jt_all, const std::vector<int>& bounds, const MatRef& w,
+         const std::vector<bool>& is_force, const std::string& decomposition, const std::vector<double>& scales) {
+        wbc::PriorityMaps out;
+        wbc::priority_maps(m_all, jt_all, bounds, w, is_force, decomposition, scales, out);
+        return out;
+      },
+      "m_all"_a, "jt_all"_a, "bounds"_a, "w"_a, "is_force"_a, "decomposition"_a = "cod",
+      "scales"_a = std::vector<double>(), Release());
   // ---- end native-snapshot
 }

@@ -1,6 +1,7 @@
-"""The native factorisations and priority maps (controller/native/linalg.cpp, priority.cpp) against the
-Python reference (controller/wbc/linalg.py, priority.py) and numpy's SVD and pseudo-inverse. A native result
-is never compared only with itself.
+"""The native non-RT snapshot (controller/native/linalg.cpp, priority.cpp, dynamics.cpp) against the Python
+reference (controller/wbc/linalg.py, priority.py, dynamics.py) and against independent references: numpy's SVD
+and pseudo-inverse for the factorisations; the KKT oracles of design.md §4 run on the native snapshot in
+tests/test_oracles.py. A native result is never compared only with itself.
 
 - linalg: COD, its symmetric variant and the SVD twin on random and rank-deficient inputs (rank, Y⁺, the
   null space and range projectors); spd_inverse's decisions on SPD, singular, tiny and ill-conditioned
@@ -8,12 +9,17 @@ is never compared only with itself.
 - priority_maps on the inputs the Python snapshot hands it, for paper-1's stack (Table 1 + posture), paper-3's
   (a conflicting task) and a task blocked by its contact, and on synthetic stacks that take each branch of the
   stacked Cholesky (a failing leading minor, the pivot-ratio and the absolute tests).
+- the whole snapshot, WholeBodyController(backend="native") vs backend="python", on states recorded from short
+  closed-loop lock-step runs of paper-1, paper-2 and paper-3: every matrix to 1e-9 relative to its largest
+  entry, the rank decisions equal; with decomposition "svd" and with the pseudo-inverse resolution too.
 """
 
 from __future__ import annotations
 
 import itertools
+import re
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,13 +27,20 @@ import pytest
 
 import controller.wbc.dynamics as dynamics
 from controller.errors import WbcError
+from controller.runtime import headless
+from controller.runtime.lockstep import LockstepSnapshots
+from controller.scenarios.assembly import assemble, load_spec
+from controller.scenarios.locations import config_dir
 from controller.wbc import linalg, native, priority
 from controller.wbc.dynamics import compute_snapshot
 from controller.wbc.kinematics import Kinematics
+from controller.wbc.step import ControllerSettings
 from tests.test_oracles import BLOCKED, TABLE1, TABLE2, make_contacts, make_tasks, random_state
 
 _native = native.load()
 
+#: Snapshot matrices: native vs Python, relative to the largest entry of the Python one (the issue's 1e-9).
+SNAPSHOT_TOL = 1e-9
 #: Factorisations of well-separated random matrices, relative to the largest entry.
 LINALG_TOL = 1e-10
 
@@ -300,3 +313,119 @@ def test_priority_maps_branches_on_synthetic_stacks(case: str) -> None:
         assert python.stacked == 4
     if case in ("zero-task", "duplicate-rows", "tiny-task"):
         assert python.stacked < 4 and not all(python.full_rank)
+
+
+# ---- the whole snapshot ---------------------------------------------------------------------------------
+
+#: Every how many ticks of a recorded run a state is kept (1 s at 1 kHz: 40 states per scenario).
+RECORD_EVERY = 25
+RECORD_S = 1.0
+#: The scenarios' motions start at 10–11 s; the recorded runs move them here [s] so that the states move.
+MOTION_START_S = 0.1
+
+
+def early_motions(scenario: str, folder: Path) -> Path:
+    """A copy of ``scenario``'s file with every motion starting at MOTION_START_S (only motions have a
+    ``start``)."""
+    text = (config_dir() / "scenarios" / f"{scenario}.toml").read_text()
+    path = folder / f"{scenario}.toml"
+    path.write_text(re.sub(r"(?m)^start = [0-9.]+", f"start = {MOTION_START_S}", text))
+    return path
+
+
+def recorded_states(scenario: str) -> list[tuple[int, np.ndarray]]:
+    """(tick, q) every RECORD_EVERY ticks of a closed-loop lock-step run of ``scenario`` (a name or a file;
+    Python backend, in-process snapshots), taken where the run asks for the snapshot of its tick."""
+    states: list[tuple[int, np.ndarray]] = []
+
+    class Recording(LockstepSnapshots):
+        def at(self, tick: int, q: np.ndarray) -> Any:
+            if tick % RECORD_EVERY == 0:
+                states.append((tick, q.copy()))
+            return super().at(tick, q)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(headless, "LockstepSnapshots", Recording)
+        result = headless.run(
+            headless.RunOptions(scenario=scenario, duration=RECORD_S, snapshot_worker=False)
+        )
+    assert not result.summary["fell"], scenario
+    return states
+
+
+@pytest.fixture(scope="module", params=["paper-1", "paper-2", "paper-3"])
+def recorded(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[str, list[tuple[int, np.ndarray]]]:
+    """A scenario and the states of its 1 s run with early motions (paper-1 and -2 move the CoM and the right
+    hand, paper-3 starts its left-hand ramp)."""
+    scenario = request.param
+    states = recorded_states(str(early_motions(scenario, tmp_path_factory.mktemp(scenario))))
+    moved = max(float(np.abs(q - states[0][1]).max()) for _, q in states)
+    assert moved > 5e-3, f"{scenario}: the recorded states hardly move ({moved:g} rad)"
+    return scenario, states
+
+
+MATRICES = ("jbar_c_t", "lambda_c", "jbar_c_t_s", "j_phi", "j_jbar_c", "t_tasks", "t_w", "grasp")
+
+
+def assert_same_snapshot(
+    ours: dynamics.DynamicsSnapshot, python: dynamics.DynamicsSnapshot, what: str
+) -> None:
+    assert ours.native is not None and python.native is None
+    assert ours.tick == python.tick
+    np.testing.assert_array_equal(ours.q, python.q)
+    assert ours.task_slices == python.task_slices
+    assert ours.w_rank == python.w_rank, what
+    assert ours.task_full_rank == python.task_full_rank, what
+    for name in MATRICES:
+        assert_close(getattr(ours, name), getattr(python, name), SNAPSHOT_TOL, f"{what}: {name}")
+    assert len(ours.lambdas) == len(python.lambdas)
+    for i, (lam, ref) in enumerate(zip(ours.lambdas, python.lambdas, strict=True)):
+        assert_close(lam, ref, SNAPSHOT_TOL, f"{what}: Λ_{i + 1}|p")
+    assert len(ours.qp_terms) == len(python.qp_terms) == 5
+    for name, term, ref in zip(
+        ("T", "E", "PE", "EᵀPE", "C_c E"), ours.qp_terms, python.qp_terms, strict=True
+    ):
+        assert_close(term, ref, SNAPSHOT_TOL, f"{what}: qp {name}")
+
+
+@pytest.mark.parametrize(
+    ("decomposition", "method"), [(None, None), ("svd", None), (None, "pinv")], ids=["cod", "svd", "pinv"]
+)
+def test_native_snapshot_equals_pythons_on_recorded_states(
+    recorded: tuple[str, list[tuple[int, np.ndarray]]], decomposition: str | None, method: str | None
+) -> None:
+    """WholeBodyController with backend="native" vs "python", both assembled from the scenario, at the states
+    of a closed-loop run: every matrix of the snapshot and its QP terms to 1e-9 relative, the rank decisions
+    equal — with the paper's COD, with the SVD, and with the pseudo-inverse resolution (method pinv)."""
+    scenario, states = recorded
+    assert len(states) == round(RECORD_S * 1000 / RECORD_EVERY)
+    spec, robot = load_spec(scenario)
+    built = {
+        backend: assemble(spec, robot, method=method, decomposition=decomposition, backend=backend)
+        for backend in native.BACKENDS
+    }
+    ours, python = built["native"].controller, built["python"].controller
+    assert ours.native is not None and python.native is None
+    ranks = set()
+    for tick, q in states:
+        a, b = ours.snapshot(q, tick), python.snapshot(q, tick)
+        assert_same_snapshot(a, b, f"{scenario} tick {tick}")
+        ranks.add(b.task_full_rank)
+    if scenario == "paper-3":  # the posture (and lhand when it conflicts) fail the Λ⁻¹ tests: the recursion
+        assert all(not r[-1] for r in ranks)
+
+
+def test_unknown_resolution_raises_the_pythons_error(wall_robot: Any) -> None:
+    tasks, contacts = make_tasks(wall_robot, TABLE1), make_contacts(wall_robot)
+    q = wall_robot.standing_q
+    with pytest.raises(WbcError) as reference:
+        compute_snapshot(Kinematics(wall_robot.pin_model), q, tasks, contacts, resolution="rebalance")
+    backend = native.NativeBackend(
+        wall_robot.pin_model, tasks, contacts, wall_robot.torque_limits, [1.0] * 5, 1.0, ControllerSettings()
+    )
+    with pytest.raises(WbcError) as got:
+        backend.snapshot(q, 0, "rebalance", ())
+    assert str(got.value) == str(reference.value)
+    assert "allowed: dynamically_consistent, pseudo_inverse" in str(got.value)

@@ -1,7 +1,9 @@
 """Oracles 1–4 of design.md §4 on the full robot at seeded random states, to 1e-8.
 
 Every check compares the controller's operational-space algebra against the KKT solve of eq. 1
-(tests/oracle.py), never against itself.
+(tests/oracle.py), never against itself. The snapshot oracles (dynamic consistency, the contact wrench
+prediction, the pseudo-inverse baseline, the force task, the blocked task) run on both backends: the Python
+reference (controller/wbc/dynamics.py) and the native core's snapshot (controller/native/dynamics.cpp).
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ from controller.wbc.contacts import PlaneContact, stacked_rows
 from controller.wbc.dynamics import compute_snapshot
 from controller.wbc.kinematics import Kinematics
 from controller.wbc.linalg import cod, dc_inverse, spd_inverse, svd_rank_revealing
+from controller.wbc.native import BACKENDS
 from controller.wbc.qp import TaskOrientedQp
+from controller.wbc.step import ControllerSettings, WholeBodyController
 from controller.wbc.tasks import Task, TaskStack, TaskTarget, build_task
 from controller.wbc.tasks.parts import ComPart, FrameOrientationPart, FramePositionPart, PosturePart
 from tests.oracle import KktOracle
@@ -121,6 +125,23 @@ def standing_problem(robot, v):
     return tasks, contacts, q, snap, drifts(robot, tasks, contacts, q, v, snap)
 
 
+def snapshot_of(robot, tasks, contacts, q, backend="python", decomposition="cod", resolution=None):
+    """The snapshot at q from the Python reference (dynamics.compute_snapshot) or the native core (a
+    WholeBodyController with backend "native", whose snapshot controller/native/dynamics.cpp computes)."""
+    resolution = resolution or "dynamically_consistent"
+    if backend == "python":
+        kin = Kinematics(robot.pin_model)
+        return compute_snapshot(kin, q, tasks, contacts, decomposition=decomposition, resolution=resolution)
+    settings = ControllerSettings(decomposition=decomposition, backend=backend)
+    weights = [1.0] * len(tasks)
+    ctl = WholeBodyController(
+        robot.pin_model, tasks, contacts, robot.torque_limits, weights, settings=settings
+    )
+    snap = ctl.snapshot(q, resolution=resolution)
+    assert snap.native is not None
+    return snap
+
+
 def torque_from(snap, u, f_opt):
     return snap.t_tasks @ u + snap.t_w @ f_opt
 
@@ -180,11 +201,12 @@ def test_stacked_task_evaluation_matches_jacobians_and_placements(robot, seed):
 
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("decomposition", ["cod", "svd"])
-def test_feasible_tasks_are_all_exact(robot, seed, decomposition):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_feasible_tasks_are_all_exact(robot, seed, decomposition, backend):
     """Oracle 1: with non-conflicting feasible tasks every task meets its ẍ_i* (Table 1, three contacts)."""
     tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
     q, v = random_state(robot, seed)
-    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts, decomposition=decomposition)
+    snap = snapshot_of(robot, tasks, contacts, q, backend, decomposition)
     assert snap.w_rank == robot.nv - 18
     c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
     rng = np.random.default_rng(100 + seed)
@@ -196,11 +218,12 @@ def test_feasible_tasks_are_all_exact(robot, seed, decomposition):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_lower_tasks_never_move_higher_ones(robot, seed):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_lower_tasks_never_move_higher_ones(robot, seed, backend):
     """Oracle 1: changing ẍ_2*… leaves task 1 unchanged, also when a lower task conflicts (Table 2)."""
     tasks, contacts = make_tasks(robot, TABLE2), make_contacts(robot, ("lsole", "rsole"))
     q, v = random_state(robot, seed)
-    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    snap = snapshot_of(robot, tasks, contacts, q, backend)
     c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
     oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
     rng = np.random.default_rng(200 + seed)
@@ -225,11 +248,12 @@ def test_lower_tasks_never_move_higher_ones(robot, seed):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_contact_wrench_prediction(robot, seed):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_contact_wrench_prediction(robot, seed, backend):
     """Oracle 2: F_c of the KKT solve equals eq. 13 at the same ρ; G F_c^opt = 0 ⇒ ΔF_c = F_c^opt."""
     tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
     q, v = random_state(robot, seed)
-    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    snap = snapshot_of(robot, tasks, contacts, q, backend)
     c, h, a_c = drifts(robot, tasks, contacts, q, v, snap)
     rng = np.random.default_rng(300 + seed)
     xdd = rng.normal(0, 1.0, c.size)
@@ -421,7 +445,8 @@ def test_bounds_scaled_wrench_cost_takes_the_palm_off_its_bounds_and_keeps_every
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_pseudo_inverse_resolution_breaks_dynamic_consistency(robot, seed):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_pseudo_inverse_resolution_breaks_dynamic_consistency(robot, seed, backend):
     """Oracle 4 (second half): the pseudo-inverse J̃ misses task 1 measurably where ours is exact."""
     tasks, contacts = make_tasks(robot, TABLE1), make_contacts(robot)
     q, v = random_state(robot, seed)
@@ -429,7 +454,7 @@ def test_pseudo_inverse_resolution_breaks_dynamic_consistency(robot, seed):
     rng = np.random.default_rng(500 + seed)
     misses = {}
     for resolution in ("dynamically_consistent", "pseudo_inverse"):
-        snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts, resolution=resolution)
+        snap = snapshot_of(robot, tasks, contacts, q, backend, resolution=resolution)
         c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
         xdd = np.random.default_rng(600 + seed).normal(0, 1.0, c.size)
         qdd, _ = oracle.solve(torque_from(snap, xdd - c, np.zeros(18)))
@@ -442,7 +467,8 @@ def test_pseudo_inverse_resolution_breaks_dynamic_consistency(robot, seed):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_force_task_applies_its_operational_force_dynamically_consistently(robot, seed):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_force_task_applies_its_operational_force_dynamically_consistently(robot, seed, backend):
     """Remark 1: a force task (priority 1, right hand) commanded F gives Δẍ = M W⁺ Mᵀ ΔF, with M (the task's
     response to unit joint torques) and W = S Φ Sᵀ both read off the KKT system, and the lower tasks cannot
     change its acceleration."""
@@ -453,7 +479,7 @@ def test_force_task_applies_its_operational_force_dynamically_consistently(robot
     ]
     tasks, contacts = make_tasks(robot, spec), make_contacts(robot)
     q, v = random_state(robot, seed)
-    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    snap = snapshot_of(robot, tasks, contacts, q, backend)
     c, _, _ = drifts(robot, tasks, contacts, q, v, snap)
     oracle = KktOracle(robot.pin_model, q, v, [ct.frame_id for ct in contacts])
     rng = np.random.default_rng(700 + seed)
@@ -479,7 +505,8 @@ def test_force_task_applies_its_operational_force_dynamically_consistently(robot
     np.testing.assert_allclose(task_acceleration(oracle, tasks[0], qdd), x0, atol=TOL)
 
 
-def test_a_task_blocked_by_its_contact_gets_no_torque_and_the_others_stay_exact(robot):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_task_blocked_by_its_contact_gets_no_torque_and_the_others_stay_exact(robot, backend):
     """A position task on a contact frame (the left sole) can do nothing: Λ_{i|p}⁻¹ ≈ 0 must give a zero map
     (not a 1e31 gain), and the other tasks keep meeting their references in the KKT oracle."""
     spec = [
@@ -489,7 +516,7 @@ def test_a_task_blocked_by_its_contact_gets_no_torque_and_the_others_stay_exact(
     ]
     tasks, contacts = make_tasks(robot, spec), make_contacts(robot, ("lsole", "rsole"))
     q, v = random_state(robot, 11)
-    snap = compute_snapshot(Kinematics(robot.pin_model), q, tasks, contacts)
+    snap = snapshot_of(robot, tasks, contacts, q, backend)
     assert snap.task_full_rank == (True, False, True)
     blocked = snap.task_slices[1]
     assert np.abs(snap.t_tasks[:, blocked]).max() < 1e-6

@@ -35,7 +35,8 @@ struct PriorityWorkspace {
 
 // priority._stacked_prefix: how many leading tasks the Cholesky G = Rᵀ R resolves (R over their rows is
 // then gram's upper triangle, top-left).
-int stacked_prefix(Eigen::Ref<Eigen::MatrixXd> gram, const std::vector<int>& bounds, const std::vector<double>& scales) {
+int stacked_prefix(Eigen::Ref<Eigen::MatrixXd> gram, const std::vector<int>& bounds,
+                   const std::vector<double>& scales) {
   const int count = static_cast<int>(bounds.size()) - 1;
   const int info = detail::cholesky_upper(gram);
   int tasks = count;

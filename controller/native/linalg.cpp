@@ -45,10 +45,21 @@ int cholesky_upper(Eigen::Ref<Eigen::MatrixXd> a) {
 }
 
 void cholesky_inverse(const Eigen::Ref<const Eigen::MatrixXd>& r, Eigen::Ref<Eigen::MatrixXd> out) {
-  // dpotrs(R, I): Rᵀ R X = I by two triangular solves (only R's upper triangle is read).
-  out.setIdentity();
-  r.triangularView<Eigen::Upper>().transpose().solveInPlace(out);
-  r.triangularView<Eigen::Upper>().solveInPlace(out);
+  // dpotrs(R, I) as LAPACK's dpotri does it: (Rᵀ R)⁻¹ = X Xᵀ with X = R⁻¹ upper triangular (dtrtri: column j
+  // is −X₀₋ⱼ R₀₋ⱼ,ⱼ / R_jj), then X Xᵀ in place (dlauum) — a third of the flops of two triangular solves on I,
+  // and exactly symmetric. Only R's upper triangle is read.
+  const Eigen::Index n = r.rows();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const double x_jj = 1.0 / r(j, j);
+    out(j, j) = x_jj;
+    if (j > 0) {
+      out.col(j).head(j).noalias() = out.topLeftCorner(j, j).triangularView<Eigen::Upper>() * r.col(j).head(j);
+      out.col(j).head(j) *= -x_jj;
+    }
+  }
+  for (Eigen::Index i = 0; i < n; ++i)  // (X Xᵀ)_ij = Σ_{p ≥ j} X_ip X_jp for j ≥ i: row i is read right of j only
+    for (Eigen::Index j = i; j < n; ++j) out(i, j) = out.row(i).tail(n - j).dot(out.row(j).tail(n - j));
+  mirror_upper(out);
 }
 
 void mirror_upper(Eigen::Ref<Eigen::MatrixXd> a) {
@@ -110,6 +121,7 @@ struct CodSymmetricWorkspace {
   Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr;  // W P = Q R
   Eigen::MatrixXd q, r1, pt_q1, c, x;
   Eigen::VectorXd diag, householder;
+  Eigen::RowVectorXd householder_row;
 };
 
 struct SvdWorkspace {
@@ -152,7 +164,11 @@ void cod(const Eigen::Ref<const Eigen::MatrixXd>& y, RankRevealing& out, double 
   out.null_basis = ws.v.rightCols(n - r);
 }
 
-void cod_symmetric(const Eigen::Ref<const Eigen::MatrixXd>& w, RankRevealing& out, double rtol) {
+namespace {
+
+// cod_symmetric; bases = false: W⁺ and the rank alone (spd_inverse's rank-deficient case), from Q₁ instead of
+// the whole Q.
+void cod_symmetric_impl(const Eigen::Ref<const Eigen::MatrixXd>& w, RankRevealing& out, double rtol, bool bases) {
   // For symmetric W the row space equals the column space: W = Q₁ C Q₁ᵀ with C = Q₁ᵀ W Q₁ (r × r, positive
   // definite), i.e. eq. 16 with V₁ = Q₁, V₂ = Q₂; W⁺ = Q₁ C⁻¹ Q₁ᵀ (C by Cholesky), N_w = Q₂.
   thread_local CodSymmetricWorkspace ws;
@@ -163,8 +179,13 @@ void cod_symmetric(const Eigen::Ref<const Eigen::MatrixXd>& w, RankRevealing& ou
   ws.diag = ws.qr.matrixQR().diagonal();
   if (ws.diag[0] == 0.0) return set_rank_zero(n, n, out);
   const int r = count_above(ws.diag, rtol);
-  ws.q.resize(n, n);
-  ws.qr.householderQ().evalTo(ws.q, ws.householder);
+  if (bases) {
+    ws.q.resize(n, n);
+    ws.qr.householderQ().evalTo(ws.q, ws.householder);
+  } else {  // Q₁ = Q [I; 0]
+    ws.q.setIdentity(n, r);
+    ws.qr.householderQ().applyThisOnTheLeft(ws.q, ws.householder_row);
+  }
   const auto q1 = ws.q.leftCols(r);
   // C = Q₁ᵀ W Q₁ = R₁ Pᵀ Q₁ with R₁ = R's first r rows (Q₁ᵀ W P = R₁ exactly: a third of the flops of the
   // product; the same matrix up to rounding)
@@ -180,8 +201,15 @@ void cod_symmetric(const Eigen::Ref<const Eigen::MatrixXd>& w, RankRevealing& ou
   out.pinv.setZero(n, n);
   out.pinv.selfadjointView<Eigen::Upper>().rankUpdate(ws.x);
   detail::mirror_upper(out.pinv);
+  if (!bases) return;
   out.null_basis = ws.q.rightCols(n - r);
   out.range_basis = q1;
+}
+
+}  // namespace
+
+void cod_symmetric(const Eigen::Ref<const Eigen::MatrixXd>& w, RankRevealing& out, double rtol) {
+  cod_symmetric_impl(w, out, rtol, true);
 }
 
 void svd_rank_revealing(const Eigen::Ref<const Eigen::MatrixXd>& y, RankRevealing& out, double rtol) {
@@ -238,7 +266,10 @@ bool spd_inverse(const Eigen::Ref<const Eigen::MatrixXd>& m, const std::string& 
     }
   }
   ws.sym = 0.5 * (m + m.transpose());
-  rank_revealing(ws.sym, decomposition, ws.fac, rcond, true);
+  if (decomposition == "cod")  // rank_revealing(symmetric=True).pinv, without the bases
+    cod_symmetric_impl(ws.sym, ws.fac, rcond, false);
+  else
+    rank_revealing(ws.sym, decomposition, ws.fac, rcond, true);
   out = ws.fac.pinv;
   return false;
 }

@@ -147,8 +147,13 @@ void priority_maps(const Eigen::Ref<const Eigen::MatrixXd>& m_all, const Eigen::
     const Eigen::Index s = first(i), d = dim(i);
     ws.lower.block(s, 0, d, s).noalias() = m_all.middleRows(s, d) * ws.cores.leftCols(s);
   }
+  // The diagonal blocks of I + L are identities: block back-substitution, T_j = 𝒞_j − Σ_{i>j} T_i L_ij, one
+  // product per task (the same solve as priority.py's dtrtrs, without its passes over L's zero blocks).
   out.t_all = ws.cores;
-  ws.lower.triangularView<Eigen::UnitLower>().solveInPlace<Eigen::OnTheRight>(out.t_all);
+  for (int j = count - 2; j >= 0; --j) {
+    const Eigen::Index s = first(j), d = dim(j), below = first(j + 1);
+    out.t_all.middleCols(s, d).noalias() -= out.t_all.rightCols(n - below) * ws.lower.block(below, s, n - below, d);
+  }
   out.stacked = stacked;
 }
 

@@ -221,4 +221,12 @@ NB_MODULE(_native, m) {
       .def_prop_ro("qp_n_var", &wbc::Controller::qp_n_var)
       .def_prop_ro("qp_retries", &wbc::Controller::qp_retries)
       .def_prop_ro("qp_cost_scale", &wbc::Controller::qp_cost_scale);
+
+  // ---- RT step (step.cpp, qp.cpp): readouts beyond the facade's first set, added to the bound Controller
+  {
+    const nb::handle controller = nb::type<wbc::Controller>();
+    nb::cpp_function_def([](const wbc::Controller& self) { return self.qp_rho(); }, nb::scope(controller),
+                         nb::name("qp_rho"), nb::is_method());
+  }
+  // ---- end of the RT step's block
 }

@@ -294,6 +294,7 @@ Eigen::Matrix4d Controller::placement(int frame) const {
 }
 
 QpProblem Controller::qp_problem() const { return impl_->rt.qp().problem(); }
+Eigen::VectorXd Controller::qp_rho() const { return impl_->rt.qp().result().rho; }
 int Controller::qp_n_var() const { return impl_->rt.qp().n_var(); }
 int Controller::qp_retries() const { return impl_->rt.qp().retries(); }
 double Controller::qp_cost_scale() const { return impl_->rt.qp().cost_scale(); }

@@ -98,6 +98,7 @@ class Controller {
   Eigen::VectorXd h() const;            // b + g
   Eigen::Matrix4d placement(int frame) const;
   QpProblem qp_problem() const;
+  Eigen::VectorXd qp_rho() const;  // the decision variables of the last solve (the last good ρ on a failure)
   int qp_n_var() const;
   int qp_retries() const;
   double qp_cost_scale() const;

@@ -52,6 +52,7 @@ class TaskOrientedQp {
                         const Eigen::Ref<const Eigen::VectorXd>& row_lower,
                         const Eigen::Ref<const Eigen::VectorXd>& row_upper);
   void reset();  // forget the warm start (a reset of the robot)
+  const QpResult& result() const;  // of the last solve
 
   QpProblem problem() const;
   int n_var() const;

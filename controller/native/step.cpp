@@ -1,14 +1,190 @@
-// placeholder: implemented on its own branch
+// controller/wbc/step.py: the RT tick of WholeBodyController (see step.hpp). Every workspace is sized at
+// construction; a tick allocates nothing.
 #include "step.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <string>
+
 #include "errors.hpp"
+
 namespace wbc {
-RtController::RtController(const pinocchio::Model& model, const ControllerSpec& spec) : model_(model), settings_(spec.settings), kin_(model), stack_({}) {}
-RtController::~RtController() = default;
-void RtController::set_weights(const std::vector<double>&, double) {}
-void RtController::set_torque_limit(const Eigen::VectorXd&) {}
-void RtController::measure(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&) {}
-void RtController::hold_targets(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&, Eigen::Ref<Eigen::VectorXd>) {}
-void RtController::prepare(const SnapshotPtr&) {}
-StepInfo RtController::step(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&, const SnapshotPtr&, bool, Eigen::Ref<Eigen::VectorXd>) { throw Error("native RT step: not built yet"); }
-void RtController::reset() {}
+namespace {
+
+using ConstRef = Eigen::Ref<const Eigen::VectorXd>;
+
+std::vector<Task> tasks_of(const ControllerSpec& spec, int nv) {
+  std::vector<Task> tasks;
+  for (const TaskSpec& t : spec.tasks) tasks.push_back(Task::from_spec(t, nv));
+  return tasks;
 }
+
+std::vector<PlaneContact> contacts_of(const ControllerSpec& spec) {
+  std::vector<PlaneContact> contacts;
+  for (const ContactSpec& c : spec.contacts) contacts.push_back(PlaneContact::from_spec(c));
+  return contacts;
+}
+
+// step.py's _capture_rows_of: the stacked rows of the CoM task's x and y (the capture-point limits act on
+// them), if enabled (γ > 0).
+std::vector<int> capture_rows_of(const TaskStack& stack, double gain) {
+  if (gain <= 0.0) return {};
+  for (std::size_t ti = 0; ti < stack.tasks().size(); ++ti) {
+    const Task& task = stack.tasks()[ti];
+    if ((task.kind == "com" || task.kind == "com_orientation") && task.amend) {  // tasks.COM_KINDS
+      std::vector<int> selected;
+      for (int j = 0; j < task.dim(); ++j) {
+        const int r = task.rows[static_cast<std::size_t>(j)];
+        if (r == 0 || r == 1) selected.push_back(stack.bounds()[ti] + j);
+      }
+      if (selected.size() == 2) return selected;
+    }
+  }
+  throw Error("capture_gain > 0 needs an amendable CoM task controlling x and y");
+}
+
+// The first non-finite entry of x as "name[i] = value", or empty.
+std::string first_non_finite(const char* name, const ConstRef& x) {
+  for (Eigen::Index i = 0; i < x.size(); ++i)
+    if (!std::isfinite(x[i])) return std::string(name) + "[" + std::to_string(i) + "] = " + std::to_string(x[i]);
+  return {};
+}
+
+}  // namespace
+
+RtController::RtController(const pinocchio::Model& model, const ControllerSpec& spec)
+    : model_(model),
+      settings_(spec.settings),
+      contacts_(contacts_of(spec)),
+      kin_(model),
+      stack_(tasks_of(spec, model.nv)),
+      layout_(model.nv - 6, stack_.rows(), static_cast<int>(stack_.tasks().size()), 6 * static_cast<int>(contacts_.size())) {
+  const int k = model.nv - 6;
+  if (spec.torque_limit.size() != k)
+    throw Error("torque limits need k = " + std::to_string(k) + " entries, got " + std::to_string(spec.torque_limit.size()));
+  capture_rows_ = capture_rows_of(stack_, settings_.capture_gain);
+  torque_limit_ = spec.torque_limit;
+  qp_ = std::make_unique<TaskOrientedQp>(stack_.tasks(), contacts_, -torque_limit_, torque_limit_, settings_.wrench_cost,
+                                         settings_.wrench_scale, settings_.qp_eps_abs, settings_.qp_max_iter,
+                                         capture_rows_);
+  qp_->set_weights(spec.task_weights, spec.contact_weight);
+  stacked_rows(contacts_, cc_, dc_);
+  last_torque_.setZero(k);
+  contact_drift_.setZero(6 * static_cast<Eigen::Index>(contacts_.size()));
+  drift_.setZero(stack_.rows());
+  amendment_.setZero(stack_.rows());
+  capture_lower_.setZero();
+  capture_upper_.setZero();
+}
+
+RtController::~RtController() = default;
+
+void RtController::set_weights(const std::vector<double>& task_weights, double contact_weight) {
+  qp_->set_weights(task_weights, contact_weight);
+}
+
+void RtController::set_torque_limit(const Eigen::VectorXd& limit) {
+  if (limit.size() != torque_limit_.size())
+    throw Error("torque limits need k = " + std::to_string(torque_limit_.size()) + " entries");
+  qp_->set_torque_limits(-limit, limit);
+  torque_limit_ = limit;
+}
+
+void RtController::check_finite_state(const ConstRef& q, const ConstRef& v) const {
+  if (std::isfinite(q.sum() + v.sum())) return;  // a sum is finite iff every entry is (barring overflow)
+  std::string where = first_non_finite("q", q);
+  if (where.empty()) where = first_non_finite("v", v);
+  if (where.empty()) where = "q and v overflow";
+  throw Error("the robot state is not finite (" + where + ")");
+}
+
+void RtController::measure(const ConstRef& q, const ConstRef& v) {
+  check_finite_state(q, v);
+  kin_.update_motion(q, v);  // h = b + g, placements, velocities, drifts (q̈ = 0)
+}
+
+void RtController::hold_targets(const ConstRef& q, const ConstRef& v, Eigen::Ref<Eigen::VectorXd> targets) {
+  if (targets.size() != stack_.target_layout().size)
+    throw Error("targets need " + std::to_string(stack_.target_layout().size) + " entries, got " +
+                std::to_string(targets.size()));
+  measure(q, v);
+  if (!capture_rows_.empty() && !has_capture_) {  // an error here is a start-up error, not one in the RT loop
+    capture_ = support_region(kin_, contacts_, settings_.capture_margin, settings_.capture_gain);
+    has_capture_ = true;
+  }
+  stack_.hold_targets(kin_, targets);
+}
+
+void RtController::prepare(const SnapshotPtr& snap) { qp_->prepare(snap); }
+
+StepInfo RtController::step(const ConstRef& q, const ConstRef& v, const ConstRef& targets, const SnapshotPtr& snap,
+                            bool measured, Eigen::Ref<Eigen::VectorXd> out) {
+  const auto start = std::chrono::steady_clock::now();
+  if (!snap) throw Error("no dynamics snapshot");
+  if (out.size() != layout_.size)
+    throw Error("the step's output buffer needs " + std::to_string(layout_.size) + " entries, got " +
+                std::to_string(out.size()));
+  if (targets.size() != stack_.target_layout().size)
+    throw Error("targets have " + std::to_string(targets.size()) + " entries; the tasks need " +
+                std::to_string(stack_.target_layout().size));
+  if (!measured) measure(q, v);
+  // 1.–2. task values, errors, ẋ, J̇ q̇ and the PD references ẍ* (or F*)
+  stack_.evaluate(kin_, targets);
+  // J̇_c q̇ stacked over the contacts (c,)
+  for (std::size_t j = 0; j < contacts_.size(); ++j)
+    contact_drift_.segment<6>(6 * static_cast<Eigen::Index>(j)) = kin_.contact_drift(contacts_[j].frame_id);
+  const Eigen::VectorXd& h = kin_.h();
+  // c_i = J̇_i q̇ − J_i Φ h − J_i J̄_c J̇_c q̇, fresh every tick
+  drift_ = stack_.drift();
+  drift_.noalias() -= snap->j_phi * h;
+  drift_.noalias() -= snap->j_jbar_c * contact_drift_;
+  // 3. the task-oriented QP, with this tick's capture-point bounds on the CoM's x and y
+  const QpResult* result;
+  if (!capture_rows_.empty()) {
+    if (!has_capture_) {  // never held: the support as the robot stands at this tick
+      capture_ = support_region(kin_, contacts_, settings_.capture_margin, settings_.capture_gain);
+      has_capture_ = true;
+    }
+    capture_.bounds(kin_.com(), kin_.com_velocity(), capture_lower_, capture_upper_);
+    result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, capture_lower_, capture_upper_);
+  } else {
+    result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, no_bounds_, no_bounds_);
+  }
+  const QpResult& r = *result;
+  // 4. Γ clamped to the limits (NaN kept, as numpy's minimum/maximum do); the last torque if not finite
+  const Eigen::Index k = torque_limit_.size();
+  auto torque = out.segment(layout_.torque, k);
+  for (Eigen::Index i = 0; i < k; ++i) {
+    double t = r.torque[i];
+    const double limit = torque_limit_[i];
+    if (t > limit) t = limit;
+    if (t < -limit) t = -limit;
+    torque[i] = t;
+  }
+  if (!std::isfinite(torque.sum())) torque = last_torque_;  // a sum is finite iff every entry is
+  last_torque_ = torque;
+  out.segment(layout_.torque_raw, k) = r.torque;
+  const Eigen::Index rows = stack_.rows();
+  out.segment(layout_.reference, rows) = stack_.reference();
+  out.segment(layout_.xdd_opt, rows) = r.xdd_opt;
+  amendment_ = r.xdd_opt - stack_.reference();
+  stack_.norms(amendment_, out.segment(layout_.amendment, static_cast<Eigen::Index>(stack_.tasks().size())));
+  out.segment(layout_.errors, rows) = stack_.error();
+  const Eigen::Index c = contact_drift_.size();
+  out.segment(layout_.contact_wrench, c) = r.contact_wrench;  // predicted F_c (eq. 13)
+  auto margin = out.segment(layout_.contact_margin, dc_.size());  // d − C F_c (≥ 0: the row of eq. 15 holds)
+  margin = dc_;
+  margin.noalias() -= cc_ * r.contact_wrench;
+  StepInfo info;
+  info.qp_ok = r.ok;
+  info.qp_status = static_cast<int>(r.status);
+  info.qp_iterations = r.iterations;
+  info.snapshot_tick = snap->tick;
+  info.rt_ns = static_cast<long>(
+      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start).count());
+  return info;
+}
+
+void RtController::reset() { qp_->reset(); }
+
+}  // namespace wbc

@@ -59,6 +59,11 @@ class RtController {
   Eigen::VectorXd torque_limit_, last_torque_, contact_drift_, drift_;
   Eigen::MatrixXd cc_;
   Eigen::VectorXd dc_;
+  Eigen::VectorXd amendment_;               // ẍ^opt − ẍ* (Σd,) scratch
+  Eigen::VectorXd no_bounds_;               // empty: no bounded rows this tick
+  Eigen::Vector2d capture_lower_, capture_upper_;  // this tick's bounds on c̈ (x, y) [m/s²]
+
+  void check_finite_state(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v) const;
 };
 
 }  // namespace wbc

@@ -99,5 +99,8 @@ def support_region(
     box_lower, box_upper = points.min(axis=0), points.max(axis=0)
     lower, upper = box_lower + margin, box_upper - margin
     if (lower >= upper).any():
-        raise WbcError(f"capture margin {margin} m leaves no support region (box {box_lower}…{box_upper} m)")
+        raise WbcError(
+            f"capture margin {margin:g} m leaves no support region "
+            f"(box x {box_lower[0]:g}…{box_upper[0]:g} m, y {box_lower[1]:g}…{box_upper[1]:g} m)"
+        )
     return CaptureRegion(lower, upper, max(heights), gain)

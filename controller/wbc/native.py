@@ -208,9 +208,12 @@ class NativeBackend:
         spec.settings = settings_spec(settings)
         self.core = native.Controller(spec)
         self.tasks = tuple(tasks)
-        offsets = self.core.target_offsets()
-        self._target_plan = [tuple(offsets[4 * i : 4 * i + 4]) for i in range(len(self.tasks))]
         self.targets = np.empty(self.core.target_size)  # the last packed targets (the step reads them)
+        offsets = self.core.target_offsets()
+        self._slots = [
+            _TargetSlots(self.targets, task, offsets[4 * i : 4 * i + 4]) for i, task in enumerate(self.tasks)
+        ]
+        self._packed: list[object | None] = [None] * len(self.tasks)  # the TaskTarget each task's slots hold
         #: Offsets of torque, torque_raw, reference, xdd_opt, amendment, errors, contact_wrench,
         #: contact_margin and the size of a step's output buffer.
         self.step_offsets = tuple(self.core.step_offsets())
@@ -276,18 +279,51 @@ class NativeBackend:
         return out
 
     def pack(self, targets: Sequence[Any]) -> np.ndarray:
-        """Targets (``TaskTarget`` per task) into the flat vector of native/tasks.hpp's TargetLayout."""
-        out = self.targets
-        for task, target, (values, velocity, acceleration, force) in zip(
-            self.tasks, targets, self._target_plan, strict=True
-        ):
-            at = values
-            for value in target.values:
-                flat = np.asarray(value, dtype=float).reshape(-1)  # a rotation row-major
-                out[at : at + flat.size] = flat
-                at += flat.size
-            out[velocity : velocity + task.full_dim] = target.velocity
-            out[acceleration : acceleration + task.full_dim] = target.acceleration
-            if task.is_force:
-                out[force : force + task.dim] = math.nan if target.force is None else target.force
-        return out
+        """Targets (``TaskTarget`` per task) into the flat vector of native/tasks.hpp's TargetLayout.
+
+        Each task's slots are views into that vector, made once; a task whose target is the very object
+        packed there last time is skipped (``TaskTarget`` is frozen and nothing writes into its arrays: the
+        target generator hands the same object while a task does not move).
+
+        Raises:
+            WbcError: For a target count other than the task count, or a target that does not fit its task.
+        """
+        if len(targets) != len(self._slots):
+            raise WbcError(f"{len(targets)} targets for {len(self._slots)} tasks")
+        packed = self._packed
+        for i, target in enumerate(targets):
+            if target is not packed[i]:
+                packed[i] = None
+                self._slots[i].fill(target)
+                packed[i] = target
+        return self.targets
+
+
+class _TargetSlots:
+    """One task's slots in the flat target vector: views for its part values (a rotation as 3 × 3,
+    row-major), ẋ_d, ẍ_d and, for a force task, F* (NaN: none given)."""
+
+    def __init__(self, flat: np.ndarray, task: Task, offsets: Sequence[int]) -> None:
+        values, velocity, acceleration, force = offsets
+        self.name = task.name
+        self.values: list[np.ndarray] = []
+        for part in task.parts:
+            size = 9 if part.rotational else part.dim
+            slot = flat[values : values + size]
+            self.values.append(slot.reshape(3, 3) if part.rotational else slot)
+            values += size
+        self.velocity = flat[velocity : velocity + task.full_dim]
+        self.acceleration = flat[acceleration : acceleration + task.full_dim]
+        self.force = flat[force : force + task.dim] if task.is_force else None
+
+    def fill(self, target: Any) -> None:
+        """Copy ``target`` (a ``TaskTarget``) into the slots."""
+        try:
+            for slot, value in zip(self.values, target.values, strict=True):
+                slot[...] = value
+            self.velocity[...] = target.velocity
+            self.acceleration[...] = target.acceleration
+            if self.force is not None:
+                self.force[...] = math.nan if target.force is None else target.force
+        except ValueError as exc:
+            raise WbcError(f"the target of task {self.name!r} does not fit it ({exc})") from exc

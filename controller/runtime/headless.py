@@ -50,6 +50,7 @@ class RunOptions:
     decomposition: str | None = None
     pipelined: bool | None = None
     snapshot_worker: bool = True
+    backend: str | None = None  # the controller's backend (wbc.native.BACKENDS); None: the default
 
 
 @dataclass
@@ -64,7 +65,7 @@ class RunResult:
 def run(options: RunOptions, progress: Callable[[float, float], None] | None = None) -> RunResult:
     """Simulate a scenario lock-step and summarise it."""
     spec, robot = load_spec(options.scenario)
-    asm = assemble(spec, robot, options.weights, options.method, options.decomposition)
+    asm = assemble(spec, robot, options.weights, options.method, options.decomposition, options.backend)
     duration = spec.duration if options.duration is None else options.duration
     if not (duration > 0 and math.isfinite(duration)):
         raise WbcError(f"--duration must be a positive number of seconds, got {duration}")

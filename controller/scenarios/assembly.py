@@ -67,6 +67,7 @@ def assemble(
     weights: str | None = None,
     method: str | None = None,
     decomposition: str | None = None,
+    backend: str | None = None,
 ) -> Assembly:
     """Build the controller of a scenario.
 
@@ -77,6 +78,7 @@ def assemble(
         method: controller method (default: the scenario's ``[controller].method``). Without ``weights``,
             qp and hqp use the scenario's weight set "qp" if it has one (:data:`BASELINE_WEIGHTS`).
         decomposition: "cod" or "svd" (default: the scenario's).
+        backend: the controller's backend, one of wbc.native.BACKENDS (default: ControllerSettings').
     """
     method = method or spec.controller.method
     if method not in METHODS_AVAILABLE:
@@ -128,6 +130,7 @@ def assemble(
         qp_max_iter=ctl.qp_max_iter,
         capture_gain=ctl.capture_gain,
         capture_margin=ctl.capture_margin,
+        **({} if backend is None else {"backend": backend}),
     )
     ordered = sorted(tasks, key=lambda t: t.priority)  # the controller's order
     try:

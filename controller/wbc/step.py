@@ -188,9 +188,15 @@ class WholeBodyController:
     def snapshot(self, q: Array, tick: int = 0, resolution: str | None = None) -> DynamicsSnapshot:
         """The contact-constrained dynamics parameters at q with the QP's weight-independent matrices
         (``qp_terms.py``): the non-RT thread's work. ``resolution`` overrides the settings' (pinv)."""
-        s = self.settings
         if self.native is not None:
-            return self.native.snapshot(q, tick, resolution or s.resolution, self.task_slices)
+            return self.native.snapshot(q, tick, resolution or self.settings.resolution, self.task_slices)
+        return self.reference_snapshot(q, tick, resolution)
+
+    def reference_snapshot(self, q: Array, tick: int = 0, resolution: str | None = None) -> DynamicsSnapshot:
+        """The snapshot at q as this package computes it (the Python reference), whatever the backend: a
+        native-backend controller's step adopts it (``NativeBackend.handle``), so that tests can compare
+        the two backends' RT ticks on one snapshot."""
+        s = self.settings
         snap = compute_snapshot(
             self.kin_nonrt, q, self.tasks, self.contacts, tick, s.decomposition, resolution or s.resolution
         )

@@ -181,6 +181,8 @@ def test_native_tick_equals_the_python_one_at_recorded_states(recorded: Recordin
             python = py.controller.step(tick.q, tick.v, tick.targets, tick.snapshot)
             native = nat.controller.step(tick.q, tick.v, tick.targets, tick.snapshot)
             assert python.qp_ok, (w + j, python.qp_status)
+            if recorded.path.name.startswith("paper-3"):  # T3 (left hand) conflicts with T2 (left elbow)
+                assert tick.snapshot.task_full_rank[:3] == (True, True, False)
             assert_same_tick(native, python, nat.controller, py.controller)
         # the same snapshot again: only g, l, u change (here: nothing), warm-started from the last solve
         python = py.controller.step(tick.q, tick.v, tick.targets, tick.snapshot)

@@ -295,4 +295,11 @@ NB_MODULE(_native, m) {
       "m_all"_a, "jt_all"_a, "bounds"_a, "w"_a, "is_force"_a, "decomposition"_a = "cod",
       "scales"_a = std::vector<double>(), Release());
   // ---- end native-snapshot
+  // ---- RT step (step.cpp, qp.cpp): readouts beyond the facade's first set, added to the bound Controller
+  {
+    const nb::handle controller = nb::type<wbc::Controller>();
+    nb::cpp_function_def([](const wbc::Controller& self) { return self.qp_rho(); }, nb::scope(controller),
+                         nb::name("qp_rho"), nb::is_method());
+  }
+  // ---- end of the RT step's block
 }

@@ -51,6 +51,7 @@ class RunOptions:
     backend: str | None = None
     pipelined: bool | None = None
     snapshot_worker: bool = True
+    backend: str | None = None  # the controller's backend (wbc.native.BACKENDS); None: the default
 
 
 @dataclass

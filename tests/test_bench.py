@@ -1,7 +1,8 @@
 """The benchmark's plumbing on tiny sizes: exact bench.json keys, the figure, and the configurations.
 
 The figures themselves are measurements (``wbc-studio bench``), not assertions; this only checks that a
-run produces every key of issue 3 with finite numbers and that the configurations have the stated sizes.
+run produces every key of issue 3 (and issue 16's backend comparison) with finite numbers and that the
+configurations have the stated sizes.
 """
 
 from __future__ import annotations
@@ -46,18 +47,25 @@ def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> Non
     bench, details = run_bench(TINY, interactive, progress=lambda _: None)
     paths = write_bench(tmp_path, bench, details)
     written = json.loads((tmp_path / "bench.json").read_text())
-    assert set(written) == {"machine", "rt_ms", "nonrt_ms", "cod_vs_svd", "table3", "interactive", "method"}
-    assert written["method"] == "proposed"
+    assert set(written) == {
+        "machine", "rt_ms", "nonrt_ms", "cod_vs_svd", "table3", "interactive", "method", "backend",
+        "python", "native_vs_python",
+    }  # fmt: skip
+    assert written["method"] == "proposed" and written["backend"] == "native"
+    assert set(written["python"]) == {"rt_ms", "nonrt_ms"}
+    assert set(written["native_vs_python"]) == {"rt_p50_ratio", "nonrt_p50_ratio"}
+    py_rt, native_rt = written["python"]["rt_ms"]["by_contacts"]["3"], written["rt_ms"]["by_contacts"]["3"]
+    assert written["native_vs_python"]["rt_p50_ratio"] == pytest.approx(py_rt["p50"] / native_rt["p50"], abs=0.01)
     assert list(written["table3"]) == ["1", "2", "3", "4", "5"]
     for row in written["table3"].values():
         assert set(row) == {"proposed_ms", "hqp_ms", "qp_ms"} and all(v > 0 for v in row.values())
     for block, keys in KEYS.items():
         assert set(written[block]) == keys, block
-    for kind in ("rt_ms", "nonrt_ms"):
-        assert set(written[kind]) == {"by_contacts", "by_tasks"}
-        assert list(written[kind]["by_contacts"]) == ["1", "2", "3", "4"]
-        assert list(written[kind]["by_tasks"]) == ["1", "2", "3", "4", "5"]
-        for group in written[kind].values():
+    for kind, blocks in ((k, b) for k in ("rt_ms", "nonrt_ms") for b in (written, written["python"])):
+        assert set(blocks[kind]) == {"by_contacts", "by_tasks"}
+        assert list(blocks[kind]["by_contacts"]) == ["1", "2", "3", "4"]
+        assert list(blocks[kind]["by_tasks"]) == ["1", "2", "3", "4", "5"]
+        for group in blocks[kind].values():
             for figure in group.values():
                 assert set(figure) == {"p50", "p99"} and 0 < figure["p50"] <= figure["p99"]
     assert all(math.isfinite(v) and v > 0 for v in written["cod_vs_svd"].values())

@@ -15,7 +15,10 @@ QP iterations, RT times with and without a fresh snapshot, machine load during e
   proposed tick reads the snapshot of the non-RT side, the baselines compute A, J and solve on the tick;
 - ``interactive`` — the paced 1 kHz controller (paper-1, the non-RT side live) for 60 s (``--quick``: 5 s).
 
-``--method`` chooses the method of the ``rt_ms``/``nonrt_ms`` and ``interactive`` sections (default proposed).
+``--method`` chooses the method of the ``rt_ms``/``nonrt_ms`` and ``interactive`` sections (default proposed),
+``--backend`` the backend of every section (default: native). With the native backend the ``by_contacts`` and
+``by_tasks`` configurations are also timed on the Python backend in the same shadowed runs (same states, the
+variants interleaved): ``bench.json``'s ``python`` block and ``native_vs_python`` ratios (Python / native).
 """
 
 from __future__ import annotations
@@ -41,6 +44,11 @@ from controller.scenarios.assembly import Assembly
 from controller.wbc.linalg import Decomposition, rank_revealing
 
 Progress = Callable[[str], None]
+#: The backend timed beside the native one.
+REFERENCE = "python"
+#: The configuration of the headline figures and of native_vs_python: paper-1's five tasks + posture on
+#: three contacts (``by_contacts`` "3").
+HEADLINE = "3"
 
 
 def _ms(values: Sequence[float] | np.ndarray, p: float) -> float:
@@ -134,6 +142,31 @@ def _interactive(seconds: float, options: LoopOptions) -> tuple[dict[str, Any], 
     return figures, details
 
 
+def _reference_block(
+    bench: dict[str, Any],
+    contacts_t: dict[str, Timings],
+    tasks_t: dict[str, Timings],
+    specs: dict[str, Any],
+    tspecs: dict[str, Any],
+) -> dict[str, Any]:
+    """``python``: rt_ms/nonrt_ms of the Python backend timed beside the native one (same states, same run);
+    ``native_vs_python``: Python p50 / native p50 of the headline configuration (:data:`HEADLINE`)."""
+
+    def figures(attr: str) -> dict[str, Any]:
+        return {
+            "by_contacts": {k: _p50_p99(getattr(contacts_t[f"{REFERENCE}/{k}"], attr)) for k in specs},
+            "by_tasks": {k: _p50_p99(getattr(tasks_t[f"{REFERENCE}/{k}"], attr)) for k in tspecs},
+        }
+
+    python = {"rt_ms": figures("rt_ns"), "nonrt_ms": figures("nonrt_ns")}
+    ratios = {
+        f"{kind}_p50_ratio": round(python[f"{kind}_ms"]["by_contacts"][HEADLINE]["p50"]
+                                   / bench[f"{kind}_ms"]["by_contacts"][HEADLINE]["p50"], 2)
+        for kind in ("rt", "nonrt")
+    }  # fmt: skip
+    return {"python": python, "native_vs_python": ratios}
+
+
 def _load(meter: LoadMeter) -> dict[str, float]:
     return {"foreign_cores": round(meter.foreign_cores, 3), "steal_cores": round(meter.steal_cores, 3)}
 
@@ -190,10 +223,20 @@ def run_bench(
     progress(f"by_contacts: {len(configs.BY_CONTACTS)} configurations × {ticks} ticks")
     specs, wall = configs.by_contacts_specs()
     variants = {k: configs.build(s, wall, method=method, backend=backend) for k, s in specs.items()}
+    chosen = variants["3"].controller.settings.backend
+    # the reference beside the native core: the same configurations on the Python backend, same states
+    reference = chosen == "native"
+    if reference:
+        variants |= {
+            f"{REFERENCE}/{k}": configs.build(s, wall, method=method, backend=REFERENCE) for k, s in specs.items()
+        }
     meter = LoadMeter()
     meter.start()
-    contacts_t, _ = shadow(configs.build(specs["3"], wall), wall, variants, ticks, warmup)
+    contacts_all, _ = shadow(configs.build(specs["3"], wall), wall, variants, ticks, warmup)
     meter.stop()
+    contacts_t = {k: contacts_all[k] for k in specs}
+    for k in specs:
+        variants.pop(f"{REFERENCE}/{k}", None)
     details["by_contacts"] = {k: _describe(variants[k], t) for k, t in contacts_t.items()}
     details["by_contacts_load"] = _load(meter)
 
@@ -208,6 +251,11 @@ def run_bench(
         for k, s in tspecs.items()
         for m in timed
     }
+    if reference:
+        tvariants |= {
+            f"{REFERENCE}/{k}": configs.build(s, floor, method=method, backend=REFERENCE)
+            for k, s in tspecs.items()
+        }
     svd_twin = configs.build(tspecs["5"], floor, decomposition="svd", method=method, backend=backend)
     meter.start()
     all_t, q_last = shadow(
@@ -254,7 +302,10 @@ def run_bench(
         "table3": table3,
         "interactive": figures,
         "method": method,
+        "backend": chosen,
     }
+    if reference:
+        bench |= _reference_block(bench, contacts_all, all_t, specs, tspecs)
     bench["machine"].pop("load_avg_1min", None)
     details["machine_load_avg_1min"] = machine_info()["load_avg_1min"]
     return bench, details

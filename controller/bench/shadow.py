@@ -5,8 +5,8 @@ A *driver* controller keeps the simulated robot standing (lock-step, the snapsho
 ticks) and RT step from the same state, without applying its torques. All variants thus see identical,
 realistic states (standing, or paper-1's moves), their QPs are warm-started by their own previous solution
 as in a running controller, and the machine's noise hits them alike: the variants run in a rotating order
-within each tick. Times are each call's own ``perf_counter_ns`` measurement (``StepOutput.rt_ns``,
-``DynamicsSnapshot.compute_ns``). As in the paced loop, a fresh snapshot is adopted into the QP before the
+within each tick. Times are ``perf_counter_ns`` around each whole Python call (``snapshot``, ``step``), so
+that both backends are timed alike: the native one's include its binding and its Python wrapper. As in the paced loop, a fresh snapshot is adopted into the QP before the
 tick that uses it (``WholeBodyController.prepare``, the RT thread's slack work), timed on its own.
 """
 
@@ -22,6 +22,7 @@ from controller.robot.model import RobotModel
 from controller.robot.sim import Sim
 from controller.runtime.headless import has_fallen
 from controller.scenarios.assembly import Assembly
+from controller.wbc.dynamics import DynamicsSnapshot
 
 
 @dataclass
@@ -36,6 +37,13 @@ class Timings:
     twin_nonrt_ns: list[int] = field(default_factory=list)  # the twin's snapshot at the same states
     qp_iterations: list[int] = field(default_factory=list)
     qp_failures: int = 0
+
+
+def _timed_snapshot(asm: Assembly, q: np.ndarray, tick: int) -> tuple[DynamicsSnapshot, int]:
+    """The variant's snapshot at q and the time of the whole call [ns]."""
+    start = time.perf_counter_ns()
+    snap = asm.controller.snapshot(q, tick)
+    return snap, time.perf_counter_ns() - start
 
 
 def shadow(
@@ -91,22 +99,25 @@ def shadow(
             if refresh:
                 twin = twins.get(name)
                 if twin is not None and tick % (2 * refresh_every) == 0:
-                    twin_ns = twin.controller.snapshot(state.q, tick).compute_ns
-                snaps[name] = ctl.snapshot(state.q, tick)
+                    twin_ns = _timed_snapshot(twin, state.q, tick)[1]
+                snaps[name], snap_ns = _timed_snapshot(asm, state.q, tick)
                 if twin is not None and tick % (2 * refresh_every) != 0:
-                    twin_ns = twin.controller.snapshot(state.q, tick).compute_ns
+                    twin_ns = _timed_snapshot(twin, state.q, tick)[1]
                 start = time.perf_counter_ns()
                 ctl.prepare(snaps[name])
                 prepare_ns = time.perf_counter_ns() - start
-            result = ctl.step(state.q, state.v, asm.targets.at(state.t), snaps[name])
+            targets = asm.targets.at(state.t)
+            start = time.perf_counter_ns()
+            result = ctl.step(state.q, state.v, targets, snaps[name])
+            rt_ns = time.perf_counter_ns() - start
             if tick < warmup:
                 continue
-            record.rt_ns.append(result.rt_ns)
-            (record.rt_new_ns if refresh else record.rt_same_ns).append(result.rt_ns)
+            record.rt_ns.append(rt_ns)
+            (record.rt_new_ns if refresh else record.rt_same_ns).append(rt_ns)
             record.qp_iterations.append(result.qp_iterations)
             record.qp_failures += not result.qp_ok
             if refresh:
-                record.nonrt_ns.append(snaps[name].compute_ns)
+                record.nonrt_ns.append(snap_ns)
                 record.prepare_ns.append(prepare_ns)
                 if name in twins:
                     record.twin_nonrt_ns.append(twin_ns)

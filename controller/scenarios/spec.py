@@ -111,7 +111,7 @@ class ControllerSpec:
     qp_eps_abs: float = 1e-6  # proxsuite absolute tolerance
     qp_max_iter: int = 200  # proxsuite iteration cap
     method: str = "proposed"  # one of METHODS
-    backend: str = "python"  # one of wbc.native.BACKENDS: the native core (C++) or the Python reference
+    backend: str = "native"  # one of wbc.native.BACKENDS: the native core (C++) or the Python reference
     capture_gain: float = 0.0  # [1/s] capture-point limits on the CoM task (capture.py); 0: off
     capture_margin: float = 0.005  # [m] capture point kept this far inside the feet's CoP box
     cop_backoff: float = 0.0  # [m] the controller keeps every CoP this far inside its bounds

@@ -10,7 +10,7 @@ the native side what it is built from — the very objects the Python controller
 - the tasks, the contacts and the numerical settings (:func:`task_spec`, :func:`contact_spec`).
 
 ``pip install -e .`` compiles the module (``CMakeLists.txt``); :func:`load` says how to rebuild it when a C++
-source is newer than the compiled module.
+source is newer than the compiled module (``pip install --no-build-isolation -e .``: only what changed).
 """
 
 from __future__ import annotations
@@ -62,8 +62,9 @@ def load() -> ModuleType:
     newer = sorted(p.name for p in SOURCE_DIR.glob("*.[ch]pp") if p.stat().st_mtime > built)
     if newer:
         raise WbcError(
-            f"the native core is older than {', '.join(newer)}: rebuild it with `pip install -e .` "
-            "(or use --backend python)"
+            f"the native core is older than {', '.join(newer)}: rebuild it with "
+            "`pip install --no-build-isolation -e .` (only what changed; `pip install -e '.[dev]'` first if "
+            "the build requirements are missing), or use --backend python"
         )
     _MODULE = _native
     return _native

@@ -47,7 +47,7 @@ class ControllerSettings:
     qp_max_iter: int = 200
     capture_gain: float = 0.0  # [1/s] γ of the capture-point limits on the CoM task (capture.py); 0: off
     capture_margin: float = 0.005  # [m] the capture point keeps this far inside the feet's CoP box
-    backend: str = "python"  # native.BACKENDS: the native core (C++) or this package (the reference)
+    backend: str = "native"  # native.BACKENDS: the native core (C++) or this package (the reference)
 
 
 @dataclass(frozen=True)

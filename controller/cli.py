@@ -295,13 +295,16 @@ def _bench(args: argparse.Namespace) -> int:
     cod, inter = bench["cod_vs_svd"], bench["interactive"]
     backend = bench["backend"]
     print(f"RT, paper-1 tasks, 3 contacts ({backend}): p50 {rt['p50']:.3f} ms, p99 {rt['p99']:.3f} ms")
-    print(f"non-RT, paper-1 tasks, 3 contacts ({backend}): p50 {nonrt['p50']:.3f} ms, p99 {nonrt['p99']:.3f} ms")
+    print(
+        f"non-RT, paper-1 tasks, 3 contacts ({backend}): p50 {nonrt['p50']:.3f} ms, p99 {nonrt['p99']:.3f} ms"
+    )
     if "python" in bench:
         py, ratio = bench["python"], bench["native_vs_python"]
         py_rt, py_nonrt = py["rt_ms"]["by_contacts"]["3"], py["nonrt_ms"]["by_contacts"]["3"]
         print(
             f"the same on the Python backend, side by side: RT p50 {py_rt['p50']:.3f} ms, non-RT p50 "
-            f"{py_nonrt['p50']:.3f} ms (native {ratio['rt_p50_ratio']:.1f}× and {ratio['nonrt_p50_ratio']:.1f}× faster)"
+            f"{py_nonrt['p50']:.3f} ms (native {ratio['rt_p50_ratio']:.1f}× and "
+            f"{ratio['nonrt_p50_ratio']:.1f}× faster)"
         )
     print(
         f"COD vs SVD (SVD time / COD time): W {cod['w_ratio']:.2f}x, "

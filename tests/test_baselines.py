@@ -206,7 +206,7 @@ def test_live_switching_by_commands_keeps_the_robot_up_without_jumps() -> None:
         sim.apply(out.torque)
         sim.step()
         torques.append(out.torque.copy())
-        coms.append(ctl.kin_rt.com().copy())
+        coms.append(ctl.com().copy())
         methods.append(asm.method)
     with pytest.raises(WbcError, match="methods are"):
         ctx.assembly.set_method("bogus")  # a loop counts this command as rejected

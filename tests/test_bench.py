@@ -55,7 +55,8 @@ def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> Non
     assert set(written["python"]) == {"rt_ms", "nonrt_ms"}
     assert set(written["native_vs_python"]) == {"rt_p50_ratio", "nonrt_p50_ratio"}
     py_rt, native_rt = written["python"]["rt_ms"]["by_contacts"]["3"], written["rt_ms"]["by_contacts"]["3"]
-    assert written["native_vs_python"]["rt_p50_ratio"] == pytest.approx(py_rt["p50"] / native_rt["p50"], abs=0.01)
+    ratio = written["native_vs_python"]["rt_p50_ratio"]
+    assert ratio == pytest.approx(py_rt["p50"] / native_rt["p50"], abs=0.01)
     assert list(written["table3"]) == ["1", "2", "3", "4", "5"]
     for row in written["table3"].values():
         assert set(row) == {"proposed_ms", "hqp_ms", "qp_ms"} and all(v > 0 for v in row.values())

@@ -23,7 +23,7 @@ import pytest
 
 from controller.robot.sim import Sim
 from controller.runtime.exchange import ExchangeError, Latest, SeqlockBuffer
-from controller.runtime.snapshot_codec import SnapshotChannel, SnapshotCodec
+from controller.runtime.snapshot_codec import LOCAL_FIELDS, SnapshotChannel, SnapshotCodec
 from controller.scenarios.assembly import assemble, load_spec
 from controller.wbc.dynamics import DynamicsSnapshot
 from tests.hammer import PAYLOAD, WRITE_GAP_S, read_loop, write_loop
@@ -151,6 +151,8 @@ def snapshot() -> DynamicsSnapshot:
 
 def _same(a: DynamicsSnapshot, b: DynamicsSnapshot) -> bool:
     for f in fields(DynamicsSnapshot):
+        if f.name in LOCAL_FIELDS:  # the native handle stays in the process that made it
+            continue
         x, y = getattr(a, f.name), getattr(b, f.name)
         if isinstance(x, np.ndarray):
             if not np.array_equal(x, y):

@@ -200,7 +200,7 @@ def test_slow_nonrt_side_ages_the_snapshot_while_the_rt_rate_and_the_robot_hold(
     com: list[np.ndarray] = []
 
     def hook(ctx: LoopContext, info: TickInfo) -> None:
-        com.append(ctx.controller.kin_rt.com().copy())
+        com.append(ctx.controller.com().copy())
 
     options = LoopOptions(nonrt="thread", paced=True, duration_s=2.0, nonrt_delay_s=SLOW_NONRT_S)
     with ControlLoop(options, on_tick=hook) as loop:
@@ -333,14 +333,14 @@ def test_a_diverged_simulation_is_reset_to_standing_only_when_asked(reset: bool)
 
     def hook(ctx: LoopContext, info: TickInfo) -> None:
         qs.append(info.state.q)
+        if info.tick == 50:  # mid-run, whatever the loop's speed (unpaced, the native core runs 300 ticks
+            loop.commands.put(blow_up)  # in less than 50 ms)
 
     options = LoopOptions(nonrt="thread", paced=False, duration_s=0.3, reset_on_divergence=reset)
     loop = ControlLoop(options, on_tick=hook)
     standing = loop.sim.state().q
     mj_origin = loop.sim.model.qpos0.copy()
     with loop:
-        time.sleep(0.05)
-        loop.commands.put(blow_up)
         finished = loop.wait()
     assert finished and len(qs) == 300 and len(ticks) == 1
     ctx, sim = loop.context, loop.sim

@@ -82,5 +82,5 @@ def test_com_glides_to_the_workspace_edges_keep_the_measured_cop_inside_its_boun
             f = measured[name]
             assert f[2] < -30.0, f"{name} unloaded at t = {state.t:.3f} s"
             worst = max(worst, abs(f[4] / f[2]))
-    np.testing.assert_allclose(ctl.kin_rt.com()[0], lo[0], atol=2e-3)
+    np.testing.assert_allclose(ctl.com()[0], lo[0], atol=2e-3)
     assert worst < 0.075, f"measured CoP x reached {worst * 1e3:.1f} mm"

@@ -228,7 +228,8 @@ def run_bench(
     reference = chosen == "native"
     if reference:
         variants |= {
-            f"{REFERENCE}/{k}": configs.build(s, wall, method=method, backend=REFERENCE) for k, s in specs.items()
+            f"{REFERENCE}/{k}": configs.build(s, wall, method=method, backend=REFERENCE)
+            for k, s in specs.items()
         }
     meter = LoadMeter()
     meter.start()

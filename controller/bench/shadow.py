@@ -6,8 +6,9 @@ ticks) and RT step from the same state, without applying its torques. All varian
 realistic states (standing, or paper-1's moves), their QPs are warm-started by their own previous solution
 as in a running controller, and the machine's noise hits them alike: the variants run in a rotating order
 within each tick. Times are ``perf_counter_ns`` around each whole Python call (``snapshot``, ``step``), so
-that both backends are timed alike: the native one's include its binding and its Python wrapper. As in the paced loop, a fresh snapshot is adopted into the QP before the
-tick that uses it (``WholeBodyController.prepare``, the RT thread's slack work), timed on its own.
+that both backends are timed alike: the native one's include its binding and its Python wrapper. As in the
+paced loop, a fresh snapshot is adopted into the QP before the tick that uses it
+(``WholeBodyController.prepare``, the RT thread's slack work), timed on its own.
 """
 
 from __future__ import annotations

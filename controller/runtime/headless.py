@@ -48,7 +48,6 @@ class RunOptions:
     duration: float | None = None
     snapshot_every: int | None = None
     decomposition: str | None = None
-    backend: str | None = None
     pipelined: bool | None = None
     snapshot_worker: bool = True
     backend: str | None = None  # the controller's backend (wbc.native.BACKENDS); None: the default

@@ -57,6 +57,7 @@ def _parser() -> argparse.ArgumentParser:
         choices=["fast", "paced"],
         help="run the real RT thread and non-RT worker instead of lock-step: as fast as possible or at 1 kHz",
     )
+    _deadline_arguments(h, "with --async: ")
     _controller_parser(sub)
     _client_parsers(sub)
     b = sub.add_parser("bench", help="computation-cost benchmark (paper IV-D, Fig. 14): DIR/bench.json + PNG")
@@ -76,6 +77,21 @@ def _parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=Path("runs/compare"), help="output directory (default: runs/compare)"
     )
     return p
+
+
+def _deadline_arguments(parser: argparse.ArgumentParser, prefix: str = "") -> None:
+    parser.add_argument(
+        "--deadline",
+        choices=["soft", "hard"],
+        help=prefix + "soft (default): simulated time waits for the controller, so a slow computer slows the "
+        "robot down instead of making it fall; hard: never wait, like a real robot",
+    )
+    parser.add_argument(
+        "--max-snapshot-age",
+        type=int,
+        help=prefix + "soft deadline: the oldest dynamics snapshot a tick may step the simulation with "
+        "[ticks], 0-1000 (default: 3)",
+    )
 
 
 def _controller_parser(sub: argparse._SubParsersAction) -> None:
@@ -326,11 +342,26 @@ def _headless(args: argparse.Namespace) -> int:
     )
     progress = None if args.quiet else print_progress
     if args.run_async is None:
+        if args.deadline is not None or args.max_snapshot_age is not None:
+            raise WbcError(
+                "--deadline and --max-snapshot-age apply to --async runs only (a lock-step run computes "
+                "every snapshot on its schedule and never outruns it)"
+            )
         result = run(options, progress)
     else:
         from controller.runtime.loop import run_async
+        from controller.runtime.loop_options import LoopOptions
 
-        result = run_async(options, paced=args.run_async == "paced", progress=progress)
+        defaults = LoopOptions()
+        result = run_async(
+            options,
+            paced=args.run_async == "paced",
+            progress=progress,
+            deadline=args.deadline or defaults.deadline,
+            max_snapshot_age=(
+                defaults.max_snapshot_age if args.max_snapshot_age is None else args.max_snapshot_age
+            ),
+        )
     if not args.quiet:
         sys.stderr.write("\n")
     s = result.summary
@@ -339,6 +370,8 @@ def _headless(args: argparse.Namespace) -> int:
         f"{s['wall_time_s']:.2f} s ({s['real_time_factor']:.2f}× real time), fell={s['fell']}, "
         f"QP failures={s['qp']['failures']}"
     )
+    if s["fell"]:
+        print(f"  the robot fell at t = {s['fell_at_s']:.2f} s ({s['fall_cause']})")
     for name, fig in s["tasks"].items():
         parts = [f"{k}={v:.3g}" for k, v in fig.items() if k.endswith("_mean")]
         print(f"  {name:12s} " + "  ".join(parts))

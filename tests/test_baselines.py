@@ -25,7 +25,7 @@ from controller.baselines.methods import METHODS
 from controller.bench.configs import by_tasks_specs
 from controller.errors import WbcError
 from controller.robot.sim import Sim
-from controller.runtime.headless import FALL_DROP_M
+from controller.runtime.fall import COM_DROP_M as FALL_DROP_M
 from controller.runtime.loop import AssemblySource, Command, LoopContext
 from controller.runtime.nonrt_process import NonRtProcess
 from controller.scenarios.assembly import Assembly, assemble, load_spec

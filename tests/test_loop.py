@@ -196,13 +196,17 @@ def test_lockstep_runs_are_bit_for_bit_repeatable() -> None:
     assert result["differing"] == {}
 
 
-def test_slow_nonrt_side_ages_the_snapshot_while_the_rt_rate_and_the_robot_hold() -> None:
+def test_hard_deadline_slow_nonrt_side_ages_the_snapshot_while_the_rt_rate_and_the_robot_hold() -> None:
+    """The hard deadline (a real robot's): the RT thread never waits, whatever the snapshot's age (the soft
+    twin of this test is in test_deadline.py)."""
     com: list[np.ndarray] = []
 
     def hook(ctx: LoopContext, info: TickInfo) -> None:
         com.append(ctx.controller.kin_rt.com().copy())
 
-    options = LoopOptions(nonrt="thread", paced=True, duration_s=2.0, nonrt_delay_s=SLOW_NONRT_S)
+    options = LoopOptions(
+        nonrt="thread", paced=True, duration_s=2.0, nonrt_delay_s=SLOW_NONRT_S, deadline="hard"
+    )
     with ControlLoop(options, on_tick=hook) as loop:
         loop.wait()
     status, ring = loop.status, loop.ring.arrays()

@@ -166,6 +166,14 @@ class MultiMethodController(WholeBodyController):
         self._last_torque = out.torque
         return out
 
+    def reset_solvers(self) -> None:
+        """Forget the warm starts of every method, the last torque and a switch's fade (a reset)."""
+        super().reset_solvers()
+        for baseline in self.baselines.values():
+            baseline.reset()
+        self._blend_left = 0
+        self._blend_offset = None
+
     def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
         """Change the task and contact weights of every method."""
         super().set_weights(task_weights, contact_weight)

@@ -20,7 +20,7 @@ import numpy as np
 from controller.errors import WbcError
 from controller.robot.model import RobotModel
 from controller.robot.sim import Sim
-from controller.runtime.headless import has_fallen
+from controller.runtime.fall import FallDetector
 from controller.scenarios.assembly import Assembly
 
 
@@ -75,7 +75,8 @@ def shadow(
         asm.targets.hold(asm.controller.hold_targets(state.q, state.v))
     snaps = {name: asm.controller.snapshot(state.q, 0) for name, asm in variants.items()}
     driver_snap = driver.controller.snapshot(state.q, 0)
-    com0 = driver.controller.kin_rt.com()[2]
+    falls = FallDetector(sim, [(c.name, c.frame) for c in driver.contacts])
+    falls.reset(float(driver.controller.kin_rt.com()[2]))
     names = list(variants)
     out = {name: Timings() for name in names}
     for tick in range(warmup + ticks):
@@ -112,7 +113,7 @@ def shadow(
                     record.twin_nonrt_ns.append(twin_ns)
         sim.apply(command.torque)
         sim.step()
-        com = driver.controller.kin_rt.com()
-        if has_fallen(com, com0, sim):
-            raise WbcError(f"the benchmark's driver {driver.spec.name!r} fell at t = {state.t:.3f} s")
+        fall = falls.check(state.t, driver.controller.kin_rt.com())
+        if fall is not None:
+            raise WbcError(f"the benchmark's driver {driver.spec.name!r}: {fall.sentence()}")
     return out, sim.state().q

@@ -67,6 +67,9 @@ class Sim:
         self._wrench_index: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         #: Sim times [s] of the steps at which MuJoCo found the state diverged and reset it (:meth:`step`).
         self.diverged_at: list[float] = []
+        #: Calls of :meth:`reset` since the one of the constructor (a loop tells by it that the state jumped:
+        #: the snapshots of before are void).
+        self.resets = -1
         self._bad = 0  # MuJoCo's divergence warnings counted so far
         self._warnings = self._data.warning.number  # a live view of every warning's count
         self.reset()
@@ -88,8 +91,9 @@ class Sim:
 
     def reset(self, q: np.ndarray | None = None) -> None:
         """Reset to the standing posture (or ``q``, Pinocchio convention) at rest, zero torque, t = 0."""
-        mujoco.mj_resetData(self._model, self._data)  # also zeroes MuJoCo's warning counters
-        self.diverged_at = []
+        mujoco.mj_resetData(self._model, self._data)  # also zeroes MuJoCo's warning counters, qacc and
+        self.diverged_at = []  # its warm start, the contacts and every force: nothing of before is left
+        self.resets += 1
         self._bad = 0
         if q is None:
             self._data.qpos[:] = self.robot.standing_qpos
@@ -137,6 +141,19 @@ class Sim:
         mujoco.mj_comPos(self._model, self._com_data)
         return self._com_data.subtree_com[self._root_body].copy()
 
+    def normal_forces(self, frames: Sequence[str]) -> np.ndarray:
+        """The normal force f_z [N] (one per frame,) of :meth:`stacked_wrenches` — the robot on the
+        environment along the site's z axis, so a pressing contact has f_z < 0 — in a few numpy calls.
+
+        Raises:
+            ModelError: For a frame that is not a site of the model; the message lists the sites.
+        """
+        sites, bodies, _ = self._index(frames)
+        mujoco.mj_rnePostConstraint(self._model, self._data)
+        force = self._data.cfrc_ext[bodies, 3:6]  # (s, 3) on the body, world axes
+        z_axis = self._data.site_xmat[sites][:, 2::3]  # (s, 3): the third column of each site's rotation
+        return -np.einsum("ij,ij->i", force, z_axis)
+
     def contact_wrenches(self, frames: Sequence[str]) -> dict[str, np.ndarray]:
         """:meth:`stacked_wrenches` per frame name: frame → its wrench (6,)."""
         stacked = self.stacked_wrenches(frames)
@@ -155,6 +172,20 @@ class Sim:
         Raises:
             ModelError: For a frame that is not a site of the model; the message lists the sites.
         """
+        sites, bodies, roots = self._index(frames)
+        model, data = self._model, self._data
+        mujoco.mj_rnePostConstraint(model, data)
+        ext = data.cfrc_ext[bodies].reshape(-1, 2, 3)  # (s, 2, 3): torque, force on the body, world axes,
+        force = ext[:, 1]  # about the subtree CoM of the body's root
+        on_body = np.empty((sites.size, 2, 3))
+        on_body[:, 0] = force
+        on_body[:, 1] = ext[:, 0] + _cross(data.subtree_com[roots] - data.site_xpos[sites], force)
+        in_site = on_body @ data.site_xmat[sites].reshape(-1, 3, 3)  # (s, 2, 3): Rᵀ f, Rᵀ m
+        in_site *= -1.0  # the environment pushes the body; we report the robot pushing the environment
+        return in_site.reshape(-1)
+
+    def _index(self, frames: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Site ids, their bodies and those bodies' roots for ``frames`` (cached per tuple of names)."""
         key = tuple(frames)
         cached = self._wrench_index.get(key)
         if cached is None:
@@ -166,17 +197,7 @@ class Sim:
             sites = np.array([self._site_ids[name] for name in frames], dtype=int)
             bodies = self._model.site_bodyid[sites]
             cached = self._wrench_index[key] = (sites, bodies, self._model.body_rootid[bodies])
-        sites, bodies, roots = cached
-        model, data = self._model, self._data
-        mujoco.mj_rnePostConstraint(model, data)
-        ext = data.cfrc_ext[bodies].reshape(-1, 2, 3)  # (s, 2, 3): torque, force on the body, world axes,
-        force = ext[:, 1]  # about the subtree CoM of the body's root
-        on_body = np.empty((sites.size, 2, 3))
-        on_body[:, 0] = force
-        on_body[:, 1] = ext[:, 0] + _cross(data.subtree_com[roots] - data.site_xpos[sites], force)
-        in_site = on_body @ data.site_xmat[sites].reshape(-1, 3, 3)  # (s, 2, 3): Rᵀ f, Rᵀ m
-        in_site *= -1.0  # the environment pushes the body; we report the robot pushing the environment
-        return in_site.reshape(-1)
+        return cached
 
 
 #: MuJoCo's warnings for a diverged state: NaN, Inf or huge qpos, qvel, qacc.

@@ -2,9 +2,11 @@
 
 RT thread, every tick: drain commands → the sim state (read and posted to the non-RT side at the end of
 the previous tick; read and posted again if a command ran) → take the newest snapshot fetched at the end of
-the previous tick (never waits) → targets → ``WholeBodyController.step`` → apply Γ → ``Sim.step`` → read
-the next state and post it, so that the worker computes its snapshot in this tick's slack → hook → record
-timing → fetch the next snapshot in the slack → slack hook. The non-RT side (``nonrt.py``,
+the previous tick → with the soft deadline (``deadline.py``, the default), block for a young enough one if it
+is too old → targets → ``WholeBodyController.step`` (soft: a failed QP is solved again on a fresh solver with
+the snapshot of this state) → apply Γ → ``Sim.step`` → look for a fall (``fall.py``) → read the next state
+and post it, so that the worker computes its snapshot in this tick's slack → hook → record timing → fetch
+the next snapshot in the slack → slack hook. The non-RT side (``nonrt.py``,
 ``nonrt_process.py``: a worker process by default, or a thread) loops on the newest state and publishes
 snapshots. Modes: paced at wall-clock 1 kHz with re-sync
 (``paced=True``, the interactive controller) or as fast as possible (``paced=False``); ``loop.run_async`` is
@@ -22,6 +24,7 @@ import time
 
 from controller.errors import WbcError
 from controller.robot.sim import Sim
+from controller.runtime.deadline import LoopStopping, SoftDeadline
 from controller.runtime.loop_options import Command, LoopContext, LoopError, LoopOptions, TickHook, TickInfo
 from controller.runtime.machine import LoadMeter
 from controller.runtime.nonrt import NonRtThread
@@ -67,6 +70,7 @@ class ControlLoop:
         self._thread: threading.Thread | None = None
         self._nonrt: NonRtThread | NonRtProcess | None = None
         self._failure: BaseException | None = None
+        self._deadline: SoftDeadline | None = None  # the soft deadline's bookkeeping (set by the RT thread)
         self._saved_interval: float | None = None
         self.context = LoopContext(self.assembly, self.sim, self._stop.set)
         self._rejected = 0
@@ -88,6 +92,7 @@ class ControlLoop:
         sim.reset()
         state = sim.state()
         self.assembly.targets.hold(ctl.hold_targets(state.q, state.v))
+        self.context.fall.reset(float(ctl.kin_rt.com()[2]))  # the standing height falls are measured from
         first = ctl.snapshot(state.q, 0)
         o = self.options
         if o.nonrt == "thread":
@@ -206,6 +211,11 @@ class ControlLoop:
         adopted_at = -every
         snap = previous = first
         prefetch, reset_on_divergence, post_next = o.prefetch, o.reset_on_divergence, o.post_next_state
+        soft = None
+        if o.deadline == "soft":
+            soft = SoftDeadline(nonrt, sim, o.max_snapshot_age, o.snapshot_timeout_s, stop, clock)
+            max_age = min(max_age, o.max_snapshot_age + 1)  # adopt the newest before it is too old
+        self._deadline = soft
         work = SlackWork(nonrt, ctl, first, preparing)
         fetcher = work.poll if prefetch and o.fetch_while_waiting else None
         following = None  # the state after the last step, posted at the end of that tick (post_next_state)
@@ -226,6 +236,8 @@ class ControlLoop:
                 if following is None:
                     state = sim.state()
                     nonrt.post_state(tick, state.q, ctl.method_index)
+                    if soft is not None:
+                        soft.sim_moved(tick)  # a reset: no snapshot of before it steps the sim any more
                 else:
                     state = following  # posted at the end of the previous tick
                 prepared = work.take_prepared()
@@ -236,14 +248,33 @@ class ControlLoop:
                     snap = work.snapshot if prefetch else nonrt.latest()
                     if snap is not previous:
                         adopted_at = tick
+                wait_ns = 0
+                if soft is not None and not ctx.paused and snap.tick < soft.oldest(tick):
+                    snap, wait_ns = soft.young(soft.oldest(tick))  # blocks, off the CPU, if it must
+                    adopted_at = tick
+                    work.snapshot = snap
                 targets = gen.at(state.t)
                 out = ctl.step(state.q, state.v, targets, snap)
+                if soft is not None and soft.may_resolve(out, ctx, ctl):  # never step on a failed solve
+                    if snap.tick < tick:  # the snapshot of this very state
+                        snap, waited = soft.young(tick)
+                        wait_ns += waited
+                        adopted_at = tick
+                        work.snapshot = snap
+                    ctl.renew_solver()
+                    out = ctl.step(state.q, state.v, targets, snap, measured=True)
+                    soft.resolved(out)
                 if not ctx.paused:  # paused: the controller runs on the frozen state, the sim waits
                     sim.apply(out.torque)
                     sim.step()
+                    fall = ctx.fall.check(state.t, ctl.kin_rt.com())  # at the state this tick controlled
+                    if fall is not None:
+                        ctx.falls.append(fall)
                     if sim.diverged_at and reset_on_divergence:  # MuJoCo put the robot at qpos0
                         ctx.divergences.append(sim.diverged_at[-1])
-                        stand(ctx)
+                        stand(ctx, keep_fall=True)  # standing again, the fall still reported
+                    if soft is not None:
+                        soft.sim_moved(tick + 1)
                 if post_next:  # the worker computes the next state's snapshot in this tick's slack
                     following = sim.state()
                     nonrt.post_state(tick + 1, following.q, ctl.method_index)
@@ -259,7 +290,7 @@ class ControlLoop:
                 late = end - due > period
                 ring.record(
                     due - origin, start - due, end - start, out.rt_ns, nonrt_ms * 1e6, tick - snap.tick,
-                    out.qp_iterations, out.qp_ok, late,
+                    out.qp_iterations, out.qp_ok, late, wait_ns,
                 )  # fmt: skip
                 if prefetch:  # poll + decode (+ prepare) in the slack, off the next tick's critical path
                     work.in_use = snap
@@ -278,6 +309,8 @@ class ControlLoop:
                     self._publish_status(window, origin, now, span, late_total, pacer, qp_failures)
                     window_start = now
                     nonrt.check()
+        except LoopStopping:  # asked to stop while a tick waited for its snapshot: that tick never stepped
+            pass
         except BaseException as exc:  # surfaced by wait(); the loop must not die silently
             self._failure = exc
         finally:
@@ -304,7 +337,11 @@ class ControlLoop:
             rejected_commands=self._rejected,
             last_rejection=self._last_rejection,
             rt_cpu_share=share,
+            period_ns=self.period_ns,
+            resolves=self._deadline.resolves if self._deadline is not None else 0,
+            deadline=self.options.deadline,
         )
+        self.context.status = self._status
 
 
 #: While busy-waiting, fetch the next snapshot only if at least this much time is left before the due

@@ -22,20 +22,12 @@ import numpy as np
 from controller.errors import WbcError
 from controller.robot.sim import Sim
 from controller.runtime import figures, summary
+from controller.runtime.fall import Fall, FallDetector
 from controller.runtime.lockstep import LockstepSnapshots
 from controller.runtime.recorder import Recorder
 from controller.scenarios.assembly import Assembly, assemble, load_spec
 from controller.scenarios.source import AssemblySource
 from controller.wbc.tasks import com_task_index
-
-#: A fall: the CoM dropped by more than this from its initial height [m].
-FALL_DROP_M = 0.15
-
-
-def has_fallen(com: np.ndarray, com0: float, sim: Sim) -> bool:
-    """The robot fell (its CoM (3,) [m] dropped :data:`FALL_DROP_M` below ``com0`` or is not finite), or
-    MuJoCo reset a diverged state to qpos0 (``Sim.step``): nothing recorded after that counts."""
-    return not np.isfinite(com).all() or com[2] < com0 - FALL_DROP_M or bool(sim.diverged_at)
 
 
 @dataclass(frozen=True)
@@ -80,9 +72,10 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     rec = Recorder(n, asm.tasks, robot.k, 6 * len(asm.contacts))
     state = sim.state()
     asm.targets.hold(ctl.hold_targets(state.q, state.v))
-    com0 = ctl.kin_rt.com()[2]
+    falls = FallDetector(sim, [(c.name, c.frame) for c in asm.contacts])
+    falls.reset(float(ctl.kin_rt.com()[2]))
     com_index = com_task_index(asm.tasks)
-    fell = False
+    fall = None
     worker = None
     if pipelined and options.snapshot_worker:
         worker = AssemblySource(options.scenario, options.weights, options.method, options.decomposition)
@@ -90,13 +83,13 @@ def run(options: RunOptions, progress: Callable[[float, float], None] | None = N
     try:
         snapshots.start(state.q)  # the worker's start-up (~1–3 s of imports) is not simulation time
         wall_start = time.perf_counter()
-        fell = _loop(asm, sim, snapshots, rec, n, com_index, com0, progress, duration)
+        fall = _loop(asm, sim, snapshots, rec, n, com_index, falls, progress, duration)
     finally:
         snapshots.close()
     wall = time.perf_counter() - wall_start
     if progress is not None:
-        progress(duration if not fell else rec.arrays()["t"][-1], duration)
-    result = make_summary(asm, rec, duration, wall, fell, every, dt)
+        progress(duration if fall is None else rec.arrays()["t"][-1], duration)
+    result = make_summary(asm, rec, duration, wall, fall, every, dt)
     result["pipelined"] = pipelined
     result["snapshot_worker"] = worker is not None
     result["worker_wait_s"] = snapshots.waited_s
@@ -111,11 +104,11 @@ def _loop(
     rec: Recorder,
     n: int,
     com_index: int | None,
-    com0: float,
+    falls: FallDetector,
     progress: Callable[[float, float], None] | None,
     duration: float,
-) -> bool:
-    """Run ``n`` lock-step ticks; True if the robot fell."""
+) -> Fall | None:
+    """Run ``n`` lock-step ticks; the fall that ended them early, if any (nothing after it counts)."""
     ctl = asm.controller
     frames = [c.frame for c in asm.contacts]
     last_report = time.perf_counter()
@@ -130,19 +123,21 @@ def _loop(
         com = ctl.kin_rt.com()  # at the state this tick controlled, like the task errors
         com_target = targets[com_index].values[0] if com_index is not None else None
         rec.record(state.t, out, meas, com, com_target, nonrt_ms, tick - snap.tick)
-        if has_fallen(com, com0, sim):
-            return True
+        fall = falls.check(state.t, com)
+        if fall is not None:
+            return fall
         now = time.perf_counter()
         if progress is not None and now - last_report > 0.5:
             progress(state.t, duration)
             last_report = now
-    return False
+    return None
 
 
 def make_summary(
-    asm: Assembly, rec: Recorder, duration: float, wall: float, fell: bool, every: int, dt: float
+    asm: Assembly, rec: Recorder, duration: float, wall: float, fall: Fall | None, every: int, dt: float
 ) -> dict[str, Any]:
-    """The summary.json dictionary (see ``summary.py`` for the definitions)."""
+    """The summary.json dictionary (see ``summary.py`` for the definitions); ``fell``, and when it did
+    ``fell_at_s`` [s] and ``fall_cause`` (in words, ``fall.py``), else None."""
     arrays = rec.arrays()
     spec, robot = asm.spec, asm.robot
     t = arrays["t"]
@@ -159,7 +154,9 @@ def make_summary(
         "sim_time_s": float(t[-1] + dt) if t.size else 0.0,
         "wall_time_s": wall,
         "real_time_factor": (float(t[-1] + dt) / wall) if t.size and wall > 0 else float("nan"),
-        "fell": fell,
+        "fell": fall is not None,
+        "fell_at_s": None if fall is None else fall.t,
+        "fall_cause": None if fall is None else fall.cause,
         "window_s": list(window),
         "tasks": summary.task_figures(arrays, [tk.name for tk in asm.tasks], window),
         "contacts": summary.contact_figures(arrays["wrench_meas"], asm.contacts),

@@ -19,7 +19,7 @@ from typing import Any
 
 from controller.errors import WbcError
 from controller.runtime.control_loop import ControlLoop
-from controller.runtime.headless import RunOptions, RunResult, has_fallen, make_summary
+from controller.runtime.headless import RunOptions, RunResult, make_summary
 from controller.runtime.loop_options import (
     NONRT_KINDS,
     Command,
@@ -58,19 +58,14 @@ class _Recording:
         self.frames = [c.frame for c in asm.contacts]
         self.recorder = Recorder(n, asm.tasks, asm.robot.k, 6 * len(asm.contacts))
         self.com_index = com_task_index(asm.tasks)
-        self.com0: float | None = None  # [m] CoM height at the first tick
-        self.fell = False
 
     def __call__(self, ctx: LoopContext, info: TickInfo) -> None:
         sim, frames = ctx.sim, self.frames
         measured = sim.stacked_wrenches(frames)
         com = ctx.controller.kin_rt.com()  # at the state this tick controlled (as headless.run records it)
-        if self.com0 is None:
-            self.com0 = float(com[2])
         target = info.targets[self.com_index].values[0] if self.com_index is not None else None
         self.recorder.record(info.state.t, info.output, measured, com, target, info.nonrt_ms, info.age_ticks)
-        if has_fallen(com, self.com0, sim):
-            self.fell = True
+        if ctx.fall.fallen is not None:  # the loop's detector (fall.py), as headless.run's
             ctx.request_stop()
 
 
@@ -119,12 +114,16 @@ def run_async(
     status = loop.status
     assert status is not None
     asm = loop.assembly
-    summary = make_summary(asm, recording.recorder, duration, status.wall_time_s, recording.fell, 0, loop.dt)
+    fall = loop.context.fall.fallen
+    summary = make_summary(asm, recording.recorder, duration, status.wall_time_s, fall, 0, loop.dt)
     summary["async"] = {
         "nonrt": nonrt,
         "paced": paced,
+        "deadline": loop_options.deadline,
+        "max_snapshot_age": loop_options.max_snapshot_age,
         "late_ticks": status.late_total,
         "resyncs": status.resyncs,
+        "qp_resolves": status.resolves,
         "switch_interval_s": switch_interval_s,
     }
     return RunResult(asm, recording.recorder, summary)

@@ -23,6 +23,8 @@ from typing import NamedTuple
 
 from controller.errors import WbcError
 from controller.robot.sim import Sim, SimState
+from controller.runtime.fall import Fall, FallDetector
+from controller.runtime.timing import LoopStatus
 from controller.scenarios.assembly import Assembly
 from controller.scenarios.source import AssemblySource
 from controller.wbc.step import StepOutput
@@ -30,6 +32,16 @@ from controller.wbc.tasks import TaskTarget
 
 #: Carriers of the non-RT side: a worker process over shared memory, or a thread of this process.
 NONRT_KINDS: tuple[str, ...] = ("process", "thread")
+#: Deadlines of the live loop: "soft" (simulated time waits for the controller) or "hard" (a real robot's:
+#: never wait, whatever the snapshot's age).
+DEADLINES: tuple[str, ...] = ("soft", "hard")
+
+
+#: Soft deadline: the oldest snapshot a tick may step the simulation with, by default [ticks] (measured:
+#: docs/performance.md, "The soft deadline").
+DEFAULT_MAX_SNAPSHOT_AGE = 3
+#: The largest ``max_snapshot_age`` accepted [ticks] (1 s of a 1 kHz loop).
+MAX_SNAPSHOT_AGE_LIMIT = 1000
 
 
 class LoopError(WbcError):
@@ -51,6 +63,20 @@ class LoopOptions:
 
     Attributes:
         source: The controller to build (scenario, weights, method, decomposition).
+        deadline: One of :data:`DEADLINES`. ``"soft"`` (the default): a simulated robot has no reason to
+            fall because the computer is slow, so before a tick steps the simulation with a snapshot older
+            than ``max_snapshot_age`` — or with one computed before the sim was reset — the RT thread blocks
+            (off the CPU: ``NonRtThread``/``NonRtProcess.wait_for``) until the non-RT side has a young enough
+            one; and a tick whose QP fails is solved again on a fresh solver with the snapshot of its own
+            state before the sim steps (if that fails too, the last safe torque, counted as a failure; the
+            ticks of the same run of failures then keep it without re-solving, until a solve succeeds). The
+            real-time factor drops instead, and the status says why. ``"hard"``: never wait, as a real robot
+            cannot — for studying what staleness does.
+        max_snapshot_age: Soft deadline: the oldest snapshot a tick may step the simulation with [ticks],
+            ≥ 0 (0: the snapshot of the tick's own state, i.e. lock-step). Chosen by measurement
+            (docs/performance.md, "The soft deadline").
+        snapshot_timeout_s: Soft deadline: a wait for the snapshot that lasts longer than this [s] stops the
+            loop with an error (a hung non-RT side; a dead or failed one stops it at once).
         nonrt: Non-RT carrier, one of :data:`NONRT_KINDS`.
         paced: True: one tick per sim timestep of wall time (1 kHz); False: as fast as possible.
         duration_s: Stop after this much simulated time [s]; None runs until :meth:`stop`.
@@ -110,6 +136,9 @@ class LoopOptions:
     """
 
     source: AssemblySource = field(default_factory=AssemblySource)
+    deadline: str = "soft"
+    max_snapshot_age: int = DEFAULT_MAX_SNAPSHOT_AGE
+    snapshot_timeout_s: float = 10.0
     nonrt: str = "process"
     paced: bool = True
     duration_s: float | None = None
@@ -136,6 +165,16 @@ class LoopOptions:
 
     def validate(self) -> None:
         """Raise :class:`LoopError` naming the first invalid option and what is allowed."""
+        if self.deadline not in DEADLINES:
+            raise LoopError(f"unknown deadline {self.deadline!r}; deadlines are: {', '.join(DEADLINES)}")
+        if isinstance(self.max_snapshot_age, bool) or not isinstance(self.max_snapshot_age, int):
+            raise LoopError(f"max_snapshot_age must be a number of ticks, got {self.max_snapshot_age!r}")
+        if not 0 <= self.max_snapshot_age <= MAX_SNAPSHOT_AGE_LIMIT:
+            raise LoopError(
+                f"max_snapshot_age must be 0–{MAX_SNAPSHOT_AGE_LIMIT} ticks, got {self.max_snapshot_age}"
+            )
+        if not (self.snapshot_timeout_s > 0 and math.isfinite(self.snapshot_timeout_s)):
+            raise LoopError(f"snapshot_timeout_s must be finite and > 0 s, got {self.snapshot_timeout_s}")
         if self.nonrt not in NONRT_KINDS:
             raise LoopError(f"unknown non-RT kind {self.nonrt!r}; kinds are: {', '.join(NONRT_KINDS)}")
         if self.duration_s is not None and not (self.duration_s > 0 and math.isfinite(self.duration_s)):
@@ -217,6 +256,12 @@ class LoopContext:
         #: Sim times [s] at which the simulation diverged and the loop reset the robot to standing
         #: (``LoopOptions.reset_on_divergence``); appended by the RT thread only.
         self.divergences: list[float] = []
+        #: Watches for a fall; reset to the standing height by the loop's start and by ``reset.stand``.
+        self.fall = FallDetector(sim, [(c.name, c.frame) for c in assembly.contacts])
+        #: Every fall detected so far, in order (appended by the RT thread only; the bus announces them).
+        self.falls: list[Fall] = []
+        #: The loop's newest status (replaced, never mutated, by the RT thread once per window).
+        self.status: LoopStatus | None = None
 
 
 Command = Callable[[LoopContext], None]

@@ -12,7 +12,11 @@ Two interchangeable carriers, chosen by measurement (docs/performance.md):
   controller built from the same :class:`~controller.scenarios.source.AssemblySource`, exchanging states and
   snapshots through shared-memory seqlocks.
 
-Both offer the same RT-side interface: ``post_state``, ``latest``, ``check``; and ``start``/``stop``.
+Both offer the same RT-side interface: ``post_state``, ``latest``, ``wait_for``, ``check``; and
+``start``/``stop``. ``wait_for`` is the only call that blocks: the soft deadline (``LoopOptions.deadline``)
+waits there, off the CPU, for a young enough snapshot — a thread on a :class:`threading.Event`, a worker
+process on a pipe it writes one byte to after each snapshot — and never spins: on two cores a spinning RT
+thread starves the very worker it waits for.
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ Array = NDArray[np.float64]
 
 #: Sleep of an idle non-RT loop between looks at the state [s] (it releases the GIL meanwhile).
 IDLE_POLL_S = 5e-5
+#: While :meth:`NonRtThread.wait_for` blocks, it looks whether the non-RT side failed this often [s].
+CHECK_EVERY_S = 0.05
 
 
 class NonRtError(WbcError):
@@ -63,6 +69,7 @@ class NonRtThread:
         self._state: Latest[tuple[int, Array]] = Latest((first.tick, first.q))
         self._snapshot: Latest[DynamicsSnapshot] = Latest(first)
         self._failure: Latest[str] = Latest("")
+        self._published = threading.Event()  # set after every publish (wait_for blocks on it)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -86,9 +93,11 @@ class NonRtThread:
                 if self._delay_s > 0 and self._stop.wait(self._delay_s):
                     return
                 self._snapshot.publish(snap)
+                self._published.set()
                 last = posted
         except Exception:
             self._failure.publish(traceback.format_exc())
+            self._published.set()  # a waiting RT side sees the failure at once
 
     @property
     def native_id(self) -> int:
@@ -106,6 +115,29 @@ class NonRtThread:
         """RT side: the newest snapshot (never blocks)."""
         return self._snapshot.read()
 
+    def wait_for(
+        self, min_tick: int, timeout_s: float, stopping: threading.Event | None = None
+    ) -> DynamicsSnapshot | None:
+        """RT side: block (off the CPU) until a snapshot of tick ``min_tick`` or later is published; None
+        if ``stopping`` is set meanwhile (looked at every :data:`CHECK_EVERY_S`).
+
+        Raises:
+            NonRtError: If the thread failed, or nothing young enough came within ``timeout_s`` [s].
+        """
+        end = time.monotonic() + timeout_s
+        while True:
+            self._published.clear()  # before the read: a publish after it sets the event again
+            snap = self._snapshot.read()
+            if snap.tick >= min_tick:
+                return snap
+            self.check()
+            if stopping is not None and stopping.is_set():
+                return None
+            left = end - time.monotonic()
+            if left <= 0:
+                raise NonRtError(too_late_message(min_tick, snap.tick, timeout_s, "thread"))
+            self._published.wait(min(left, CHECK_EVERY_S))
+
     def check(self) -> None:
         """Raise :class:`NonRtError` if the thread failed."""
         failure = self._failure.read()
@@ -118,3 +150,12 @@ class NonRtThread:
         if self._thread is not None:
             self._thread.join(timeout=10.0)
             self._thread = None
+
+
+def too_late_message(wanted: int, newest: int, timeout_s: float, carrier: str) -> str:
+    """The error of a :meth:`wait_for` that timed out: what was wanted, what came, what to do."""
+    return (
+        f"the non-RT {carrier} delivered no snapshot of tick {wanted} or later within {timeout_s:g} s "
+        f"(newest: tick {newest}); it is hung or starved — run with a longer snapshot_timeout_s, or "
+        "--deadline hard to never wait"
+    )

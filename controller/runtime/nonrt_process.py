@@ -7,6 +7,10 @@ Three shared-memory segments, all created (and unlinked) by the RT process:
 - *snapshot*: a seqlock over a flattened ``DynamicsSnapshot`` (``snapshot_codec.py``) — the worker writes;
 - *control*: flags (stop, ready, failed) and the worker's error text — no locks, single writer per flag.
 
+Beside them a pipe: after each snapshot the worker writes one byte to it (non-blocking; a full pipe drops
+the byte, which is harmless), so that :meth:`NonRtProcess.wait_for` can block in ``select`` until the next
+snapshot instead of spinning. The RT side drains it before each wait; it never reads it otherwise.
+
 The worker is started with the ``spawn`` method (never ``fork``: a forked copy of a process with threads,
 MuJoCo and later a Zenoh session is unsafe), ignores SIGINT (Ctrl-C stops it through the stop flag, via the
 RT process), and exits by itself if its parent disappears.
@@ -16,17 +20,20 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import select
 import signal
+import threading
 import time
 import traceback
 from multiprocessing import shared_memory
+from multiprocessing.connection import Connection
 
 import numpy as np
 from numpy.typing import NDArray
 
 from controller.baselines.methods import METHODS
 from controller.runtime.exchange import SeqlockBuffer
-from controller.runtime.nonrt import IDLE_POLL_S, NonRtError
+from controller.runtime.nonrt import CHECK_EVERY_S, IDLE_POLL_S, NonRtError, too_late_message
 from controller.runtime.scheduling import renice
 from controller.runtime.snapshot_codec import SnapshotChannel, SnapshotCodec
 from controller.scenarios.source import AssemblySource
@@ -82,15 +89,29 @@ def _pause(control: _Control, seconds: float) -> None:
         time.sleep(min(left, 0.01))
 
 
+def _notify(fd: int) -> None:
+    """One byte down the notification pipe; a full pipe (the RT side never drains it while it does not
+    wait) drops it."""
+    try:
+        os.write(fd, b"\1")
+    except (BlockingIOError, BrokenPipeError):
+        pass
+
+
 def worker_main(
     source: AssemblySource,
     names: tuple[str, str, str],
     nq: int,
     snapshot_size: int,
     delay_s: float,
+    notify: Connection | None = None,
 ) -> None:
     """Entry point of the worker process (spawned by :class:`NonRtProcess`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    notify_fd = -1
+    if notify is not None:
+        notify_fd = notify.fileno()
+        os.set_blocking(notify_fd, False)
     control = _Control(shared_memory.SharedMemory(name=names[2]), owner=False)
     state = snapshots = None
     try:
@@ -108,6 +129,8 @@ def worker_main(
         channel = SnapshotChannel(snapshots, codec)
         channel.publish(first)
         control.flags[_READY] = 1
+        if notify_fd >= 0:
+            _notify(notify_fd)
         done, idle = latest.copy(), 0  # the posted [tick, method, q] of the last snapshot
         while not control.flags[_STOP]:
             # a new tick, or the same tick re-posted with another q or method (a command moved the sim)
@@ -122,8 +145,12 @@ def worker_main(
             if delay_s > 0:
                 _pause(control, delay_s)
             channel.publish(snap)
+            if notify_fd >= 0:
+                _notify(notify_fd)
     except BaseException:
         control.fail(traceback.format_exc())
+        if notify_fd >= 0:
+            _notify(notify_fd)  # a waiting RT side sees the failure at once
     finally:
         for buffer in (state, snapshots):
             if buffer is not None:
@@ -164,6 +191,7 @@ class NonRtProcess:
         self._buffers: list[SeqlockBuffer] = []
         self._control: _Control | None = None
         self._channel: SnapshotChannel | None = None
+        self._wakeup: Connection | None = None  # read end of the worker's notification pipe
         #: Names of the shared-memory segments created by :meth:`start` (all unlinked by :meth:`stop`).
         self.segments: tuple[str, ...] = ()
 
@@ -182,17 +210,21 @@ class NonRtProcess:
         self.post_state(self._first.tick, self._first.q, self._method)
         names = (state.name, snapshots.name, control.shm.name)
         context = mp.get_context("spawn")
+        self._wakeup, notify = context.Pipe(duplex=False)
+        os.set_blocking(self._wakeup.fileno(), False)
         process = context.Process(
             target=worker_main,
-            args=(self._source, names, self._nq, self._codec.size, self._delay_s),
+            args=(self._source, names, self._nq, self._codec.size, self._delay_s, notify),
             name="wbc-nonrt",
             daemon=True,
         )
         try:
             process.start()
         except BaseException:
+            notify.close()
             self.stop()
             raise
+        notify.close()  # the worker holds its own copy: its exit closes the pipe
         self._process = process
         self.nice_note = renice(process.pid or 0, self._nice)
         deadline = time.monotonic() + timeout_s
@@ -225,6 +257,41 @@ class NonRtProcess:
             self._current = snap
         return self._current
 
+    def wait_for(
+        self, min_tick: int, timeout_s: float, stopping: threading.Event | None = None
+    ) -> DynamicsSnapshot | None:
+        """RT side: block in ``select`` on the worker's pipe (off the CPU) until a snapshot of tick
+        ``min_tick`` or later is published; None if ``stopping`` is set meanwhile (looked at every
+        ``CHECK_EVERY_S``).
+
+        Raises:
+            NonRtError: If the worker failed or exited, or nothing young enough came within ``timeout_s``
+                [s].
+        """
+        assert self._wakeup is not None, "start() first"
+        fd = self._wakeup.fileno()
+        end = time.monotonic() + timeout_s
+        while True:
+            self._drain(fd)  # before the poll: a publish after it leaves a byte to wake on
+            snap = self.latest()
+            if snap.tick >= min_tick:
+                return snap
+            self.check()
+            if stopping is not None and stopping.is_set():
+                return None
+            left = end - time.monotonic()
+            if left <= 0:
+                raise NonRtError(too_late_message(min_tick, snap.tick, timeout_s, "worker"))
+            select.select([fd], [], [], min(left, CHECK_EVERY_S))
+
+    @staticmethod
+    def _drain(fd: int) -> None:
+        try:
+            while os.read(fd, 4096):
+                pass
+        except BlockingIOError:
+            pass
+
     @property
     def busy_polls(self) -> int:
         """Polls that overlapped a write on every try (the RT side kept the previous snapshot)."""
@@ -256,6 +323,9 @@ class NonRtProcess:
             buffer.unlink()
         self._buffers = []
         self._channel = None
+        if self._wakeup is not None:
+            self._wakeup.close()
+            self._wakeup = None
         if self._control is not None:
             self._control.close()
             self._control = None

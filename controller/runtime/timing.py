@@ -10,7 +10,10 @@ Definitions (design.md §6, issue 3):
 - a tick is *late* when it ends after s_k + Δt: it began more than one period after its schedule or ran
   past the end of its period (both readings of "late" in the issue are covered by this one test);
 - *age* = k − tick of the snapshot used [ticks]; *non-RT* = ``compute_ns`` of a snapshot on the tick it
-  was first used (NaN on other ticks).
+  was first used (NaN on other ticks);
+- *wait* = time the tick blocked for a young enough snapshot (the soft deadline; inside the tick time).
+
+Each status window also says whether and why it ran slower than real time (``slowdown.py``).
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from controller.runtime.slowdown import CAUSES, NONE, slowdown_cause, slowdown_text
 
 Array = NDArray[np.float64]
 
@@ -35,6 +40,7 @@ SIGNALS: tuple[str, ...] = (
     "qp_iter",  # proxsuite iterations
     "qp_ok",  # 1 solved, 0 failed
     "late",  # 1 late, 0 on time
+    "wait_ns",  # blocked for a young enough snapshot [ns] (soft deadline), inside tick_ns
 )
 
 
@@ -64,6 +70,7 @@ class TickRing:
         qp_iter: int,
         qp_ok: bool,
         late: bool,
+        wait_ns: int = 0,
     ) -> None:
         """Store one tick (a handful of scalar stores; no allocation)."""
         column = self._data[:, self.count % self.capacity]
@@ -76,6 +83,7 @@ class TickRing:
         column[6] = qp_iter
         column[7] = qp_ok
         column[8] = late
+        column[9] = wait_ns
         self.count += 1
 
     def last(self, n: int) -> Mapping[str, Array]:
@@ -108,7 +116,7 @@ class LoopStatus:
         late_window: Late ticks in the last window.
         late_total: Late ticks since start.
         rt_p50_ms, rt_p99_ms: Controller step over the window [ms].
-        tick_p99_ms: Whole tick over the window [ms].
+        tick_p99_ms: Whole tick over the window, waits for the snapshot excluded [ms].
         lateness_p99_ms: Start lateness over the window [ms].
         age_p50, age_p99: Snapshot age over the window [ticks].
         nonrt_p50_ms: Snapshot compute time over the window [ms] (NaN if none arrived).
@@ -120,6 +128,15 @@ class LoopStatus:
             measured). A busy-waiting RT thread on a vCPU of its own is near 1; well below, the OS gave its
             CPU to others — Linux's autogroup scheduling shares the CPU equally between sessions whatever
             the nice values (README, "Web studio").
+        window_rtf: Simulated time over wall time in the last window [-] (``real_time_factor`` is since
+            start).
+        slowdown: Why the last window ran slower than real time: an index into ``slowdown.CAUSES`` (0: it
+            did not).
+        wait_ms: Time the RT thread blocked for snapshots in the last window [ms] (soft deadline).
+        waits: Ticks of the last window that waited for a snapshot.
+        resolves: Ticks whose failed QP was solved again on a fresh solver, since start (soft deadline).
+        deadline: The loop's deadline, "soft" or "hard" (``LoopOptions.deadline``).
+        period_ms: One tick's period Δt [ms].
     """
 
     ticks: int
@@ -140,23 +157,49 @@ class LoopStatus:
     rejected_commands: int = 0
     last_rejection: str = ""
     rt_cpu_share: float = math.nan
+    window_rtf: float = math.nan
+    slowdown: int = NONE
+    wait_ms: float = 0.0
+    waits: int = 0
+    resolves: int = 0
+    deadline: str = "soft"
+    period_ms: float = 1.0
 
     @property
     def real_time_factor(self) -> float:
         """Simulated time per wall time [-]."""
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float("nan")
 
+    @property
+    def slowdown_cause(self) -> str:
+        """The name of :attr:`slowdown` (``slowdown.CAUSES``: none, snapshot, long_ticks, off_cpu)."""
+        return CAUSES[self.slowdown]
+
+    def slowdown_text(self) -> str:
+        """Why the last window was slower than real time, in words ("" if it was not)."""
+        return slowdown_text(
+            self.window_rtf,
+            self.slowdown,
+            self.nonrt_p50_ms,
+            self.tick_p99_ms,
+            self.rt_cpu_share,
+            self.period_ms,
+        )
+
     def line(self) -> str:
-        """A one-line summary for a terminal."""
+        """A one-line summary for a terminal, ending with why the loop was slow if it was."""
         late_pct = 100.0 * self.late_total / self.ticks if self.ticks else 0.0
-        return (
+        soft = f", waited {self.waits} ticks {self.wait_ms:.0f} ms" if self.deadline == "soft" else ""
+        line = (
             f"t={self.sim_time_s:7.2f} s  {self.rate_hz:7.1f} Hz  late {self.late_window:3d} "
             f"(total {self.late_total}, {late_pct:.3f} %)  "
             f"RT p50 {self.rt_p50_ms:.3f} p99 {self.rt_p99_ms:.3f} ms  tick p99 {self.tick_p99_ms:.3f} ms  "
             f"age p50 {self.age_p50:.0f} p99 {self.age_p99:.0f}  non-RT p50 {self.nonrt_p50_ms:.3f} ms  "
-            f"rtf {self.real_time_factor:.3f}  resyncs {self.resyncs}  RT thread on CPU "
-            f"{100.0 * self.rt_cpu_share:.0f} %"
+            f"rtf {self.real_time_factor:.3f} (window {self.window_rtf:.3f})  resyncs {self.resyncs}  "
+            f"RT thread on CPU {100.0 * self.rt_cpu_share:.0f} %  deadline {self.deadline}{soft}"
         )
+        why = self.slowdown_text()
+        return f"{line}  — {why}" if why else line
 
 
 def window_status(
@@ -172,10 +215,23 @@ def window_status(
     rejected_commands: int,
     last_rejection: str,
     rt_cpu_share: float = math.nan,
+    period_ns: int = 1_000_000,
+    resolves: int = 0,
+    deadline: str = "soft",
 ) -> LoopStatus:
-    """Summarise the last ``window`` ticks of ``ring`` (called by the RT thread, ~50 µs)."""
+    """Summarise the last ``window`` ticks of ``ring`` (called by the RT thread, ~60 µs)."""
     w = ring.last(window)
     n = w["tick_ns"].size
+    wait = np.nan_to_num(w["wait_ns"])
+    working = w["tick_ns"] - wait  # [ns] each tick without its wait
+    sim_s = n * period_ns * 1e-9
+    window_rtf = sim_s / window_wall_s if window_wall_s > 0 else math.nan
+    cause = slowdown_cause(
+        window_rtf,
+        lost_s=window_wall_s - sim_s,
+        wait_s=float(wait.sum()) * 1e-9,
+        long_s=float(np.maximum(working - period_ns, 0.0).sum()) * 1e-9,
+    )
     return LoopStatus(
         ticks=ring.count,
         sim_time_s=sim_time_s,
@@ -185,7 +241,7 @@ def window_status(
         late_total=late_total,
         rt_p50_ms=percentile(w["rt_ns"], 50) * 1e-6,
         rt_p99_ms=percentile(w["rt_ns"], 99) * 1e-6,
-        tick_p99_ms=percentile(w["tick_ns"], 99) * 1e-6,
+        tick_p99_ms=percentile(working, 99) * 1e-6,
         lateness_p99_ms=percentile(w["lateness_ns"], 99) * 1e-6,
         age_p50=percentile(w["age_ticks"], 50),
         age_p99=percentile(w["age_ticks"], 99),
@@ -195,4 +251,11 @@ def window_status(
         rejected_commands=rejected_commands,
         last_rejection=last_rejection,
         rt_cpu_share=rt_cpu_share,
+        window_rtf=window_rtf,
+        slowdown=cause,
+        wait_ms=float(wait.sum()) * 1e-6,
+        waits=int(np.count_nonzero(wait)),
+        resolves=resolves,
+        deadline=deadline,
+        period_ms=period_ns * 1e-6,
     )

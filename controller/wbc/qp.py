@@ -171,6 +171,7 @@ class TaskOrientedQp:
         self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self._initialised = False
         self._solved_last = True
+        self._renewed = False  # the next solve runs on a solver renew() made fresh
         #: Solves retried with a fresh preconditioner (see :meth:`solve`).
         self.retries = 0
         #: Factor applied to every weight before solving (see COST_SCALE_MAX).
@@ -343,6 +344,7 @@ class TaskOrientedQp:
             lower[self.n_in - self._bounded.size :] = -_INF if row_lower is None else row_lower
             upper[self.n_in - self._bounded.size :] = _INF if row_upper is None else row_upper
         qp = self._qp
+        renewed, self._renewed = self._renewed, False
         if not self._initialised:
             qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
             self._initialised = True
@@ -352,7 +354,7 @@ class TaskOrientedQp:
             qp.update(g=g, l=lower, u=upper, update_preconditioner=False)
         qp.solve()
         info = qp.results.info
-        if info.status not in _SOLVED and self._solved_last:
+        if info.status not in _SOLVED and self._solved_last and not renewed:
             # The preconditioner is only refreshed at init (updating it costs ~200 µs); when the active set
             # changes a lot (a CoP reaching its bound) the stale one can stall the solver. Retry once on a
             # fresh solver, cold, with a preconditioner computed for this very problem — measured: 5
@@ -366,7 +368,7 @@ class TaskOrientedQp:
         x = qp.results.x
         solved = status == _SOLVED[0]
         ok = (solved or status == _SOLVED[1]) and math.isfinite(float(x.sum()))
-        if ok != self._solved_last:  # leaving or entering a run of failures
+        if ok != self._solved_last or renewed:  # leaving or entering a run of failures
             qp.settings.max_iter = self.max_iter if ok else RECOVERY_ITERATIONS
         self._solved_last = ok
         if ok:
@@ -384,6 +386,17 @@ class TaskOrientedQp:
         """The QP of the last solve (matrices of the current snapshot, vectors of the last tick)."""
         return QpProblem(self._h, self._g, self._a, self._b, self._c, self._l, self._u)
 
+    def renew(self) -> None:
+        """Solve the next problem on a fresh solver: cold, at the full iteration cap, with a preconditioner
+        computed for that very problem (the in-solve retry of a first failure, on demand: the RT loop's soft
+        deadline re-solves a failed tick this way with a snapshot of the tick's own state). Unlike
+        :meth:`reset` it keeps the last solution, the fallback if that solve fails too."""
+        self._qp = _fresh_like(self._qp, self.n_var, self.n_eq, self.n_in)
+        self._qp.settings.max_iter = self.max_iter
+        self._initialised = False
+        self._snapshot = None  # the matrices are rebuilt from the snapshot of the next solve
+        self._renewed = True  # that solve is the fresh one: no second retry inside it
+
     def reset(self) -> None:
         """Forget the warm start (e.g. after a reset of the robot)."""
         self._initialised = False
@@ -392,6 +405,7 @@ class TaskOrientedQp:
         self._qp = _fresh_like(self._qp, self.n_var, self.n_eq, self.n_in)
         self._qp.settings.max_iter = self.max_iter
         self._solved_last = True
+        self._renewed = False
 
 
 def _fresh_like(old: proxsuite.proxqp.dense.QP, n: int, n_eq: int, n_in: int) -> proxsuite.proxqp.dense.QP:

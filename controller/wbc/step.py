@@ -151,6 +151,16 @@ class WholeBodyController:
         self._neg_limit = -self.torque_limit
         self.qp.set_torque_limits(-self.torque_limit, self.torque_limit)
 
+    def renew_solver(self) -> None:
+        """The next :meth:`step` solves on a fresh QP solver (``TaskOrientedQp.renew``), the last solution
+        kept as its fallback."""
+        self.qp.renew()
+
+    def reset_solvers(self) -> None:
+        """Forget every warm start and the last applied torque (a reset of the robot)."""
+        self.qp.reset()
+        self._last_torque = np.zeros(self.torque_limit.size)
+
     # ---- non-RT ---------------------------------------------------------------------------------------
     def snapshot(self, q: Array, tick: int = 0, resolution: str | None = None) -> DynamicsSnapshot:
         """The contact-constrained dynamics parameters at q with the QP's weight-independent matrices

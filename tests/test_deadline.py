@@ -11,6 +11,7 @@ import dataclasses
 import math
 import os
 import signal
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ import pytest
 
 from controller.robot.sim import Sim
 from controller.runtime.control_loop import ControlLoop
+from controller.runtime.deadline import SoftDeadline
 from controller.runtime.headless import RunOptions, run
 from controller.runtime.loop import run_async
 from controller.runtime.loop_options import LoopContext, LoopError, LoopOptions, TickInfo
@@ -282,3 +284,27 @@ def test_deadline_options_are_validated() -> None:
     ):
         with pytest.raises(LoopError, match=says.replace("(", r"\(").replace(")", r"\)")):
             LoopOptions(**bad).validate()  # type: ignore[arg-type]
+
+
+def test_a_snapshot_of_the_state_replaced_by_a_reset_is_never_usable_even_with_the_same_tick() -> None:
+    """A reset command drained at the start of tick r re-posts the standing state for tick r; the state the
+    previous tick had posted for r (the fallen robot) may already be in the non-RT side's hands, and its
+    snapshot says tick r too. Only the snapshot of the re-posted configuration counts."""
+    asm = AssemblySource("paper-1").build()
+    ctl, sim = asm.controller, Sim(asm.robot)
+    standing = sim.state().q
+    fallen = standing.copy()
+    fallen[2] -= 0.3  # [m] the base 30 cm lower
+    carrier = NonRtThread(ctl.snapshot, ctl.snapshot(standing, 0))
+    soft = SoftDeadline(carrier, sim, max_age=3, timeout_s=1.0, stopping=threading.Event())
+    r = 40
+    soft.posted(r, fallen)  # before the reset: nothing changes
+    assert soft.usable(ctl.snapshot(fallen, r - 2), r)
+    sim.reset()
+    soft.posted(r, standing)
+    assert not soft.usable(ctl.snapshot(fallen, r), r)  # same tick, the old state
+    assert soft.usable(ctl.snapshot(standing, r), r)
+    assert not soft.usable(ctl.snapshot(standing, r - 1), r)  # posted before the reset
+    assert soft.usable(ctl.snapshot(fallen, r + 1), r + 1)  # later ticks are states after the reset
+    assert not soft.usable(ctl.snapshot(standing, r + 1), r + 5)  # 4 ticks old: too old
+    assert soft.usable(ctl.snapshot(standing, r + 1), r + 4)

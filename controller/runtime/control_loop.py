@@ -237,7 +237,7 @@ class ControlLoop:
                     state = sim.state()
                     nonrt.post_state(tick, state.q, ctl.method_index)
                     if soft is not None:
-                        soft.sim_moved(tick)  # a reset: no snapshot of before it steps the sim any more
+                        soft.posted(tick, state.q)  # after a reset: no snapshot of before it steps the sim
                 else:
                     state = following  # posted at the end of the previous tick
                 prepared = work.take_prepared()
@@ -249,15 +249,15 @@ class ControlLoop:
                     if snap is not previous:
                         adopted_at = tick
                 wait_ns = 0
-                if soft is not None and not ctx.paused and snap.tick < soft.oldest(tick):
-                    snap, wait_ns = soft.young(soft.oldest(tick))  # blocks, off the CPU, if it must
+                if soft is not None and not ctx.paused and not soft.usable(snap, tick):
+                    snap, wait_ns = soft.young(tick)  # blocks, off the CPU, if it must
                     adopted_at = tick
                     work.snapshot = snap
                 targets = gen.at(state.t)
                 out = ctl.step(state.q, state.v, targets, snap)
                 if soft is not None and soft.may_resolve(out, ctx, ctl):  # never step on a failed solve
-                    if snap.tick < tick:  # the snapshot of this very state
-                        snap, waited = soft.young(tick)
+                    if not soft.usable(snap, tick, max_age=0):  # the snapshot of this very state
+                        snap, waited = soft.young(tick, max_age=0)
                         wait_ns += waited
                         adopted_at = tick
                         work.snapshot = snap
@@ -273,11 +273,11 @@ class ControlLoop:
                     if sim.diverged_at and reset_on_divergence:  # MuJoCo put the robot at qpos0
                         ctx.divergences.append(sim.diverged_at[-1])
                         stand(ctx, keep_fall=True)  # standing again, the fall still reported
-                    if soft is not None:
-                        soft.sim_moved(tick + 1)
                 if post_next:  # the worker computes the next state's snapshot in this tick's slack
                     following = sim.state()
                     nonrt.post_state(tick + 1, following.q, ctl.method_index)
+                    if soft is not None:
+                        soft.posted(tick + 1, following.q)
                 nonrt_ms = snap.compute_ns * 1e-6 if snap is not previous else math.nan
                 previous = snap
                 info = None

@@ -22,12 +22,17 @@ import threading
 import time
 from collections.abc import Callable
 
+import numpy as np
+from numpy.typing import NDArray
+
 from controller.robot.sim import Sim
 from controller.runtime.loop_options import LoopContext, LoopError
 from controller.runtime.nonrt import NonRtThread
 from controller.runtime.nonrt_process import NonRtProcess
 from controller.wbc.dynamics import DynamicsSnapshot
 from controller.wbc.step import StepOutput, WholeBodyController
+
+Array = NDArray[np.float64]
 
 
 class LoopStopping(LoopError):
@@ -61,33 +66,43 @@ class SoftDeadline:
         self.stopping = stopping
         self.clock = clock
         self.valid_from = 0  # tick of the first state posted after the last reset of the simulation
+        self._valid_q: Array | None = None  # ... and that state's configuration
         self._resets = sim.resets
         self._resolving = True  # False within a run of failures whose fresh re-solve failed too
         self.resolves = 0  # ticks whose failed QP was solved again, since start
 
-    def sim_moved(self, tick: int) -> None:
-        """After anything that may have reset the simulation: ``tick`` is that of the next state posted."""
+    def posted(self, tick: int, q: Array) -> None:
+        """After every post of a state (``tick``, configuration ``q``) to the non-RT side: the first post
+        after a reset of the simulation is the oldest state a snapshot may come from. A state re-posted for
+        the same tick after a reset command (the one posted at the end of the tick before was the old
+        state's, and its snapshot carries the same tick) is told apart by its configuration."""
         if self.sim.resets != self._resets:
             self._resets = self.sim.resets
-            self.valid_from = tick
+            self.valid_from, self._valid_q = tick, q
 
-    def oldest(self, tick: int) -> int:
-        """The tick of the oldest snapshot that tick ``tick`` may step the simulation with."""
-        return max(tick - self.max_age, self.valid_from)
+    def usable(self, snap: DynamicsSnapshot, tick: int, max_age: int | None = None) -> bool:
+        """Whether tick ``tick`` may step the simulation with ``snap``: at most ``max_age`` (default: the
+        deadline's) ticks old, and computed from a state posted after the last reset."""
+        if snap.tick < tick - (self.max_age if max_age is None else max_age) or snap.tick < self.valid_from:
+            return False
+        return snap.tick > self.valid_from or self._valid_q is None or np.array_equal(snap.q, self._valid_q)
 
-    def young(self, min_tick: int) -> tuple[DynamicsSnapshot, int]:
-        """The newest snapshot if it is of tick ``min_tick`` or later, else the first such one the non-RT side
-        publishes (blocking); and the time blocked [ns].
+    def young(self, tick: int, max_age: int | None = None) -> tuple[DynamicsSnapshot, int]:
+        """The newest snapshot if tick ``tick`` may use it (:meth:`usable`), else the first usable one the
+        non-RT side publishes (blocking, off the CPU); and the time blocked [ns].
 
         Raises:
             NonRtError: If the non-RT side failed, exited, or hung for ``timeout_s``.
             LoopStopping: If the loop was asked to stop meanwhile.
         """
-        newest = self.nonrt.latest()
-        if newest.tick >= min_tick:
-            return newest, 0
+        snap: DynamicsSnapshot | None = self.nonrt.latest()
+        assert snap is not None
+        if self.usable(snap, tick, max_age):
+            return snap, 0
         start = self.clock()
-        snap = self.nonrt.wait_for(min_tick, self.timeout_s, self.stopping)
+        oldest = max(tick - (self.max_age if max_age is None else max_age), self.valid_from)
+        while snap is not None and not self.usable(snap, tick, max_age):
+            snap = self.nonrt.wait_for(oldest, self.timeout_s, self.stopping, newer_than=snap)
         if snap is None:
             raise LoopStopping
         return snap, self.clock() - start

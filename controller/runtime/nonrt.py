@@ -116,10 +116,15 @@ class NonRtThread:
         return self._snapshot.read()
 
     def wait_for(
-        self, min_tick: int, timeout_s: float, stopping: threading.Event | None = None
+        self,
+        min_tick: int,
+        timeout_s: float,
+        stopping: threading.Event | None = None,
+        newer_than: DynamicsSnapshot | None = None,
     ) -> DynamicsSnapshot | None:
-        """RT side: block (off the CPU) until a snapshot of tick ``min_tick`` or later is published; None
-        if ``stopping`` is set meanwhile (looked at every :data:`CHECK_EVERY_S`).
+        """RT side: block (off the CPU) until a snapshot of tick ``min_tick`` or later, other than
+        ``newer_than``, is published; None if ``stopping`` is set meanwhile (looked at every
+        :data:`CHECK_EVERY_S`).
 
         Raises:
             NonRtError: If the thread failed, or nothing young enough came within ``timeout_s`` [s].
@@ -128,7 +133,7 @@ class NonRtThread:
         while True:
             self._published.clear()  # before the read: a publish after it sets the event again
             snap = self._snapshot.read()
-            if snap.tick >= min_tick:
+            if snap.tick >= min_tick and snap is not newer_than:
                 return snap
             self.check()
             if stopping is not None and stopping.is_set():

@@ -258,11 +258,15 @@ class NonRtProcess:
         return self._current
 
     def wait_for(
-        self, min_tick: int, timeout_s: float, stopping: threading.Event | None = None
+        self,
+        min_tick: int,
+        timeout_s: float,
+        stopping: threading.Event | None = None,
+        newer_than: DynamicsSnapshot | None = None,
     ) -> DynamicsSnapshot | None:
         """RT side: block in ``select`` on the worker's pipe (off the CPU) until a snapshot of tick
-        ``min_tick`` or later is published; None if ``stopping`` is set meanwhile (looked at every
-        ``CHECK_EVERY_S``).
+        ``min_tick`` or later, other than ``newer_than``, is published; None if ``stopping`` is set meanwhile
+        (looked at every ``CHECK_EVERY_S``).
 
         Raises:
             NonRtError: If the worker failed or exited, or nothing young enough came within ``timeout_s``
@@ -274,7 +278,7 @@ class NonRtProcess:
         while True:
             self._drain(fd)  # before the poll: a publish after it leaves a byte to wake on
             snap = self.latest()
-            if snap.tick >= min_tick:
+            if snap.tick >= min_tick and snap is not newer_than:
                 return snap
             self.check()
             if stopping is not None and stopping.is_set():

@@ -231,7 +231,9 @@ def _shm_names() -> set[str]:
 @pytest.mark.parametrize("nonrt", ["thread", "process"])
 def test_start_stop_leaves_no_thread_process_or_segment_behind(nonrt: str) -> None:
     threads = set(threading.enumerate())
-    loop = ControlLoop(LoopOptions(nonrt=nonrt, paced=True))
+    # the hard deadline: > 100 ticks in 0.3 s whatever the machine lends the non-RT side (with the soft one a
+    # starved worker slows the ticks down; its clean stop while waiting: test_deadline.py)
+    loop = ControlLoop(LoopOptions(nonrt=nonrt, paced=True, deadline="hard"))
     loop.start()
     segments = set(loop.shared_segments)  # its own: other programs may create segments meanwhile
     assert len(segments) == (3 if nonrt == "process" else 0)

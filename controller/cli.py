@@ -124,6 +124,7 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument(
         "--nonrt-nice", type=int, help="nice value of the non-RT worker, -20..19 (below 0 needs CAP_SYS_NICE)"
     )
+    _deadline_arguments(c)
 
 
 def _controller(args: argparse.Namespace) -> int:
@@ -143,6 +144,8 @@ def _controller(args: argparse.Namespace) -> int:
         zenoh=args.zenoh,
         listen=args.listen,
         publisher=args.publisher,
+        deadline=args.deadline,
+        max_snapshot_age=args.max_snapshot_age,
     )
     defaults = LoopOptions()
     fifo = args.rt_priority is not None and args.rt_priority > 0

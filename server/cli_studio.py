@@ -55,6 +55,14 @@ def add_studio_arguments(parser: argparse.ArgumentParser) -> None:
         "--scenario", dest="studio_scenario", default="paper-1", help="scenario the controller loads"
     )
     parser.add_argument(
+        "--deadline",
+        dest="studio_deadline",
+        choices=["soft", "hard"],
+        default="soft",
+        help="soft (default): simulated time waits for the controller, a slow computer slows the robot down "
+        "instead of making it fall; hard: never wait, like a real robot",
+    )
+    parser.add_argument(
         "--listen",
         dest="studio_listen",
         default=DEFAULT_CONNECT,
@@ -112,12 +120,17 @@ def stop_process(child: subprocess.Popen[bytes]) -> int:
     return child.wait()
 
 
+def controller_command(args: argparse.Namespace) -> list[str]:
+    """The command line of the controller that bare ``wbc-studio`` spawns (scenario, endpoint, deadline)."""
+    command = [sys.executable, "-m", "controller.cli", "controller", "--scenario", args.studio_scenario]
+    return [*command, "--listen", args.studio_listen, "--deadline", args.studio_deadline]
+
+
 def run_studio(args: argparse.Namespace) -> int:
     """Bare ``wbc-studio``: spawn the controller, serve the page, stop both on Ctrl-C."""
     from server.app import AppOptions, StudioApp
 
-    command = [sys.executable, "-m", "controller.cli", "controller", "--scenario", args.studio_scenario]
-    command += ["--listen", args.studio_listen]
+    command = controller_command(args)
     signal.signal(signal.SIGTERM, _raise_interrupt)
     # SIGTERM held from the child's first instant: stop_process's SIGTERM is then a clean stop even while
     # the controller still starts (controller/runtime/sigterm.py)

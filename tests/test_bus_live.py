@@ -40,6 +40,7 @@ from tests.bus_harness import (
     stop_controller,
     wait_for,
 )
+from tests.falls import FAR_SIDEWAYS, wide_com_workspace
 
 RATE_HZ = 500.0  # [Hz] the shared controller's state rate: a sample every 2nd tick
 
@@ -324,3 +325,39 @@ def test_sigterm_at_any_moment_of_start_up_is_a_clean_stop(tmp_path: Path, when:
         if process.poll() is None:
             process.kill()
             process.wait()
+
+
+def test_a_fall_is_announced_and_a_reset_brings_the_robot_back_standing(tmp_path: Path) -> None:
+    """In process, a real node on a free loopback port: a CoM target far outside the feet (accepted by a
+    scenario with a wide workspace) makes the robot fall; the fall comes as an event with the sim time and
+    the cause, the state carries it, and ``control reset`` brings the robot back to where it stood."""
+    settings = ControllerSettings(
+        scenario=str(wide_com_workspace(tmp_path)), listen=free_endpoint(), state_rate_hz=RATE_HZ
+    )
+    node = ControllerNode(settings, LoopOptions(nonrt="thread", spin_s=0.0))
+    with node, client(node.endpoints[0]) as session:
+        ctl = connect(session)
+        causes = ctl.config["runtime"]["fall_causes"]
+        events = session.declare_subscriber(ctl.keys.events, zenoh.handlers.FifoChannel(256))
+        state = session.declare_subscriber(ctl.keys.state, zenoh.handlers.RingChannel(1))
+        standing = newest(ctl, state)
+        assert np.isnan(standing["fell_t"]) and standing["fall_cause"] == -1
+        goal = np.asarray(standing["task.com.goal"]) + FAR_SIDEWAYS
+        put(session, ctl, "target", {"task": "com", "position": goal.tolist(), "id": "away"})
+        payload = wait_for(events, lambda p: json.loads(p)["kind"] == "fell", 60.0)
+        assert payload is not None, "no fell event"
+        fell = json.loads(payload)
+        assert fell["message"] == f"The robot fell at t = {fell['t']:.2f} s ({fell['cause']})"
+        assert fell["cause"] in causes and fell["t"] > float(standing["t"])
+        down = newest(ctl, state)
+        assert down["fell_t"] == fell["t"] and causes[down["fall_cause"]] == fell["cause"]
+        put(session, ctl, "control", {"action": "reset", "id": "up"})
+        answer = wait_for(events, lambda p: json.loads(p).get("id") == "up", 20.0)
+        assert answer is not None and json.loads(answer)["kind"] == "accepted"
+        time.sleep(1.0)  # a second of standing after the reset
+        up = newest(ctl, state)
+        assert np.isnan(up["fell_t"]) and up["fall_cause"] == -1
+        assert abs(float(up["com"][2]) - float(standing["com"][2])) < 0.01
+        np.testing.assert_allclose(up["task.com.goal"], standing["task.com.goal"], atol=1e-9)
+        events.undeclare()
+        state.undeclare()

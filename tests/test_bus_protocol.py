@@ -38,6 +38,8 @@ from controller.errors import WbcError
 from controller.robot.model import qpos_from_pin, qvel_from_pin, rotation_from_wxyz
 from controller.robot.sim import Sim
 from controller.runtime.loop_options import LoopContext, TickInfo
+from controller.runtime.slowdown import SNAPSHOT
+from controller.runtime.timing import LoopStatus
 from controller.scenarios.assembly import Assembly
 from controller.scenarios.glide import evaluate, quintic, start_glide
 from tests.conftest import reply_of
@@ -307,6 +309,71 @@ def test_controller_settings_file_and_flags(tmp_path: Path) -> None:
         load_settings(bad)
     with pytest.raises(WbcError, match="1–1000 Hz"):
         merge(settings, state_rate_hz=5000.0)
+
+
+def test_the_runtime_table_sets_the_deadline_and_rejects_what_it_does_not_know(tmp_path: Path) -> None:
+    shipped = load_settings(ROOT / "config" / "controller.toml")
+    assert (shipped.deadline, shipped.max_snapshot_age, shipped.snapshot_timeout_s) == ("soft", 3, 10.0)
+    file = tmp_path / "controller.toml"
+    file.write_text('[runtime]\ndeadline = "hard"\nmax_snapshot_age = 5\nsnapshot_timeout_s = 2.5\n')
+    settings = load_settings(file)
+    assert (settings.deadline, settings.max_snapshot_age, settings.snapshot_timeout_s) == ("hard", 5, 2.5)
+    assert merge(settings, deadline="soft", max_snapshot_age=None).deadline == "soft"
+    for text, says in (
+        (
+            "[runtime]\nmax_age = 3\n",
+            "runtime.max_age: unknown key 'max_age'; allowed keys are: deadline, "
+            "max_snapshot_age, snapshot_timeout_s",
+        ),
+        (
+            '[runtime]\ndeadline = "firm"\n',
+            "runtime.deadline: unknown value 'firm'; allowed values are: soft, hard",
+        ),
+        ("[runtime]\nmax_snapshot_age = 5000\n", "runtime.max_snapshot_age: must be ≤ 1000 ticks, got 5000"),
+        ("[runtime]\nmax_snapshot_age = -1\n", "runtime.max_snapshot_age: must be ≥ 0, got -1"),
+        ("[runtime]\nsnapshot_timeout_s = 0\n", "runtime.snapshot_timeout_s: must be > 0"),
+        ("runtime = 3\n", "runtime: must be a table, got 3"),
+    ):
+        file.write_text(text)
+        with pytest.raises(WbcError) as error:
+            load_settings(file)
+        assert str(error.value).startswith(f"{file}: {says}"), str(error.value)
+    with pytest.raises(WbcError, match="unknown deadline 'firm'; deadlines are: soft, hard"):
+        merge(settings, deadline="firm")
+
+
+def test_the_record_says_why_the_loop_is_slow_and_when_the_robot_fell(
+    assembled: tuple[Assembly, Sim],
+) -> None:
+    asm, sim = assembled
+    state = sim.state()
+    ctl, gen = asm.controller, asm.targets
+    targets = gen.at(state.t)
+    out = ctl.step(state.q, state.v, targets, ctl.snapshot(state.q, 0))
+    info = TickInfo(9, state, targets, out, 0, 1000, 2, 0.5)
+    live = LiveSettings([asm.weights.tasks[t.name] for t in asm.tasks], 1.0, ("proposed",), "proposed")
+    layout = StateLayout(state_fields(asm))
+    encoder = StateEncoder(asm, layout, live)
+    ctx = LoopContext(asm, sim, lambda: None)
+    reply = reply_of(asm, sim)[0]
+    r = np.frombuffer(encoder.encode(ctx, info), dtype=layout.dtype, count=1)[0]
+    assert np.isnan(r["rtf"]) and r["slowdown"] == 0  # no status yet
+    assert np.isnan(r["fell_t"]) and r["fall_cause"] == -1
+    ctx.status = LoopStatus(
+        1000, 2.0, 4.0, 500.0, 900, 900, 0.3, 0.5, 0.6, 0.1, 2, 3, 13.0, 4, 0,
+        rt_cpu_share=0.35, window_rtf=0.42, slowdown=SNAPSHOT,
+    )  # fmt: skip
+    ctx.fall.reset(0.9)
+    ctx.fall.check(8.8, np.array([0.0, 0.0, 0.5]))  # the CoM 40 cm down
+    r = np.frombuffer(encoder.encode(ctx, info), dtype=layout.dtype, count=1)[0]
+    assert (r["rtf"], r["nonrt_p50_ms"], r["tick_p99_ms"], r["rt_cpu"]) == (0.42, 13.0, 0.6, 0.35)
+    assert reply["runtime"]["slowdown_causes"][r["slowdown"]] == "snapshot"
+    assert r["fell_t"] == 8.8
+    assert reply["runtime"]["fall_causes"][r["fall_cause"]] == "the centre of mass dropped more than 15 cm"
+    assert reply["runtime"]["fall_causes"][1:4] == [
+        "left foot lost contact", "right foot lost contact", "left hand lost contact",
+    ]  # fmt: skip
+    assert (reply["runtime"]["deadline"], reply["runtime"]["max_snapshot_age"]) == ("soft", 3)
 
 
 def test_the_encoded_record_carries_the_tick(assembled: tuple[Assembly, Sim]) -> None:

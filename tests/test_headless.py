@@ -164,3 +164,19 @@ def test_async_headless_runs_the_real_threads_and_says_so(tmp_path: Path) -> Non
     assert summary["snapshot_every"] == 0  # asynchronous: the age is whatever the non-RT side achieves
     assert summary["fell"] is False and summary["qp"]["failures"] == 0
     assert summary["timing_ms"]["age_ticks_p99"] >= 0
+    assert summary["async"]["deadline"] == "soft" and summary["async"]["max_snapshot_age"] == 3
+    assert summary["timing_ms"]["age_ticks_max"] <= 3  # the soft deadline's bound on every tick
+
+
+def test_async_headless_takes_the_deadline_and_lockstep_refuses_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["headless", "--scenario", "paper-3", "--duration", "0.2", "--async", "fast", "--quiet",
+                 "--deadline", "hard", "--out", str(tmp_path)]) == 0  # fmt: skip
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["async"]["deadline"] == "hard"
+    lockstep = ["headless", "--scenario", "paper-3", "--duration", "0.2", "--quiet", "--deadline", "hard"]
+    assert main(lockstep) == 2
+    assert "--deadline and --max-snapshot-age apply to --async runs only" in capsys.readouterr().err
+    assert main(["headless", "--scenario", "paper-3", "--async", "fast", "--max-snapshot-age", "-2"]) == 2
+    assert "max_snapshot_age must be 0–1000 ticks, got -2" in capsys.readouterr().err

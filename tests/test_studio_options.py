@@ -169,3 +169,16 @@ def test_a_killed_studio_does_not_leave_its_controller_running() -> None:
             studio.wait()
         if controller > 0 and _running(controller):
             os.kill(controller, signal.SIGKILL)
+
+
+def test_the_studio_hands_its_deadline_to_the_controller_it_spawns() -> None:
+    from controller.cli import _parser
+    from server.cli_studio import controller_command
+
+    for argv, deadline in (([], "soft"), (["--deadline", "hard"], "hard")):
+        command = controller_command(_parser().parse_args(argv))
+        assert command[command.index("--deadline") + 1] == deadline
+        controller = _parser().parse_args(command[3:])  # what the spawned `controller.cli` parses
+        assert controller.command == "controller" and controller.deadline == deadline
+    with pytest.raises(SystemExit):
+        _parser().parse_args(["--deadline", "firm"])

@@ -37,6 +37,9 @@ from controller.bus.protocol import (
 from controller.bus.state_record import QP_STATUSES, StateLayout, value_width
 from controller.errors import WbcError
 from controller.robot.model import SCENES
+from controller.runtime.fall import fall_causes
+from controller.runtime.loop_options import DEFAULT_MAX_SNAPSHOT_AGE
+from controller.runtime.slowdown import CAUSES
 from controller.scenarios.assembly import METHODS_AVAILABLE, Assembly
 from controller.scenarios.glide import COP_SHIFT_FACTOR, MAX_COM_ACCEL_M_S2
 from controller.scenarios.locations import scenario_names, weight_file_names
@@ -175,6 +178,8 @@ def config_reply(
     contact_weight: float,
     state_rate_hz: float,
     timestep_s: float,
+    deadline: str = "soft",
+    max_snapshot_age: int = DEFAULT_MAX_SNAPSHOT_AGE,
 ) -> dict[str, Any]:
     """The JSON object of the config queryable (see PROTOCOL.md for every key)."""
     robot, spec = asm.robot, asm.spec
@@ -275,6 +280,12 @@ def config_reply(
         "preset": spec.default_weights,
         "scenarios": list(scenario_names()),
         "qp_statuses": list(QP_STATUSES),
+        "runtime": {
+            "deadline": deadline,
+            "max_snapshot_age": max_snapshot_age,
+            "slowdown_causes": list(CAUSES),
+            "fall_causes": list(fall_causes([c.name for c in asm.contacts])),
+        },
         "commands": {
             "kinds": list(COMMAND_KINDS),
             "control_actions": list(CONTROL_ACTIONS),

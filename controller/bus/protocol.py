@@ -12,7 +12,10 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the protocol stays pure: no simulator behind an import of it
+    from controller.runtime.fall import Fall
 
 PROTOCOL_VERSION = 1
 COMMAND_KINDS: tuple[str, ...] = ("target", "weight", "preset", "gains", "method", "control")
@@ -197,6 +200,11 @@ def event(kind: str, command: str, command_id: str, message: str, allowed: str =
     if allowed:
         out["allowed"] = allowed
     return out
+
+
+def fall_event(fall: Fall) -> dict[str, Any]:
+    """The ``fell`` event: the sentence as its message, the sim time ``t`` [s] and the ``cause`` in words."""
+    return {**event("fell", "", "", fall.sentence()), "t": fall.t, "cause": fall.cause}
 
 
 def encode_event(obj: Mapping[str, Any]) -> bytes:

@@ -6,7 +6,8 @@ start the bus thread → start the RT loop with the bus's per-tick hook → decl
 way out everything is undone in reverse and the session is closed explicitly (a session left to the
 interpreter's exit can hang it, design.md §7).
 
-Settings come from ``--config FILE`` (TOML, :class:`ControllerSettings`) with command-line flags on top.
+Settings come from ``--config FILE`` (TOML, :class:`ControllerSettings`; the loop's deadline in its
+``[runtime]`` table) with command-line flags on top.
 """
 
 from __future__ import annotations
@@ -31,7 +32,12 @@ from controller.bus.zenoh_config import controller_config, listen_endpoints
 from controller.errors import WbcError
 from controller.runtime import sigterm
 from controller.runtime.control_loop import ControlLoop
-from controller.runtime.loop_options import LoopOptions
+from controller.runtime.loop_options import (
+    DEADLINES,
+    DEFAULT_MAX_SNAPSHOT_AGE,
+    MAX_SNAPSHOT_AGE_LIMIT,
+    LoopOptions,
+)
 from controller.scenarios.source import AssemblySource
 from controller.scenarios.toml_table import read_toml
 
@@ -55,6 +61,12 @@ class ControllerSettings:
         publisher: Who calls Zenoh's ``put`` for a state sample: "rt" (the RT thread, inside its tick) or
             "thread" (a publisher thread: the put leaves the tick, but the samples wait for the GIL; see
             ``bus.py``).
+        deadline: ``[runtime] deadline``: "soft" (simulated time waits for the controller) or "hard"
+            (never wait, like a real robot) — ``LoopOptions.deadline``.
+        max_snapshot_age: ``[runtime] max_snapshot_age``: soft deadline, the oldest snapshot a tick may step
+            the simulation with [ticks], 0–1000.
+        snapshot_timeout_s: ``[runtime] snapshot_timeout_s``: soft deadline, a wait for the snapshot this
+            long [s] stops the controller with an error (a hung non-RT worker).
     """
 
     scenario: str = "paper-1"
@@ -65,9 +77,20 @@ class ControllerSettings:
     zenoh: Path | None = None
     listen: str | None = None
     publisher: str = "rt"
+    deadline: str = "soft"
+    max_snapshot_age: int = DEFAULT_MAX_SNAPSHOT_AGE
+    snapshot_timeout_s: float = 10.0
 
     def validate(self) -> None:
         """Raise WbcError naming an invalid setting and what is allowed."""
+        if self.deadline not in DEADLINES:
+            raise WbcError(f"unknown deadline {self.deadline!r}; deadlines are: {', '.join(DEADLINES)}")
+        if not 0 <= self.max_snapshot_age <= MAX_SNAPSHOT_AGE_LIMIT:
+            raise WbcError(
+                f"max snapshot age must be 0–{MAX_SNAPSHOT_AGE_LIMIT} ticks, got {self.max_snapshot_age}"
+            )
+        if not self.snapshot_timeout_s > 0:
+            raise WbcError(f"snapshot timeout must be > 0 s, got {self.snapshot_timeout_s:g}")
         if self.publisher not in PUBLISHERS:
             raise WbcError(f"unknown publisher {self.publisher!r}; publishers are: {', '.join(PUBLISHERS)}")
         if not 1.0 <= self.state_rate_hz <= MAX_STATE_RATE_HZ:
@@ -78,8 +101,13 @@ def load_settings(path: Path) -> ControllerSettings:
     """Read a ``--config`` TOML file (unknown keys rejected with their path)."""
     table = read_toml(path)
     keys = ("scenario", "weights", "method", "decomposition", "state_rate_hz", "zenoh", "listen", "publisher")
-    table.only(keys)
+    table.only((*keys, "runtime"))
+    runtime = table.table("runtime")
+    runtime.only(("deadline", "max_snapshot_age", "snapshot_timeout_s"))
     d = ControllerSettings()
+    age = runtime.integer("max_snapshot_age", d.max_snapshot_age, lo=0)
+    if age > MAX_SNAPSHOT_AGE_LIMIT:
+        raise runtime.error("max_snapshot_age", f"must be ≤ {MAX_SNAPSHOT_AGE_LIMIT} ticks, got {age}")
     zenoh_file = table.string("zenoh", "")
     settings = ControllerSettings(
         scenario=table.string("scenario", d.scenario),
@@ -90,6 +118,9 @@ def load_settings(path: Path) -> ControllerSettings:
         zenoh=(path.parent / zenoh_file) if zenoh_file else None,
         listen=table.string("listen", "") or None,
         publisher=table.string("publisher", d.publisher, PUBLISHERS),
+        deadline=runtime.string("deadline", d.deadline, DEADLINES),
+        max_snapshot_age=age,
+        snapshot_timeout_s=runtime.number("snapshot_timeout_s", d.snapshot_timeout_s, gt=0.0),
     )
     settings.validate()
     return settings
@@ -111,7 +142,15 @@ class ControllerNode:
         self.settings = settings
         source = AssemblySource(settings.scenario, settings.weights, settings.method, settings.decomposition)
         # a diverged sim (MuJoCo resets it to qpos0) is reset to standing and reported as an event
-        self.loop = ControlLoop(replace(loop_options, source=source, reset_on_divergence=True))
+        options = replace(
+            loop_options,
+            source=source,
+            reset_on_divergence=True,
+            deadline=settings.deadline,
+            max_snapshot_age=settings.max_snapshot_age,
+            snapshot_timeout_s=settings.snapshot_timeout_s,
+        )
+        self.loop = ControlLoop(options)
         asm = self.loop.assembly
         asm.targets.clear_motions()  # stand and hold until start_scenario
         state = self.loop.sim.state()
@@ -124,7 +163,15 @@ class ControllerNode:
         self.encoder = StateEncoder(asm, self.layout, self.live)
         self.catalog = catalog(asm, held)
         reply = config_reply(
-            asm, held, self.layout, weights, asm.weights.contact, self.state_rate_hz, self.loop.dt
+            asm,
+            held,
+            self.layout,
+            weights,
+            asm.weights.contact,
+            self.state_rate_hz,
+            self.loop.dt,
+            settings.deadline,
+            settings.max_snapshot_age,
         )
         self.config_bytes = encode_reply(reply)
         self.keys = Keys(asm.robot.name)
@@ -154,6 +201,7 @@ class ControllerNode:
                 self.settings.publisher == "thread",
             )
             self.bus.divergences = self.loop.context.divergences
+            self.bus.falls = self.loop.context.falls
             self.bus.start()
             self.loop.on_slack = self.bus.on_tick  # encode + publish in the slack after each tick
             self.loop.start()

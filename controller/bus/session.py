@@ -12,8 +12,8 @@ Threads (design.md §7, style habit 10):
 - the **bus thread** ``wbc-bus`` polls Zenoh FIFO channels with ``try_recv`` (no per-sample Python
   callbacks, which a busy interpreter delays by milliseconds): commands are validated here
   (:func:`~controller.bus.command_decoding.decode_command`, never raises), built into callables and put on
-  ``loop.commands``; rejections, the RT side's outcomes, QP failures and a diverged simulation become
-  events; config queries are answered
+  ``loop.commands``; rejections, the RT side's outcomes, QP failures, falls and a diverged simulation
+  become events; config queries are answered
   from precomputed bytes.
 
 Nothing mutable is shared: the RT thread hands over commands through the loop's queue and outcomes come back
@@ -32,8 +32,9 @@ import zenoh
 from controller.bus.command_decoding import decode_command
 from controller.bus.commands import CommandBuilder
 from controller.bus.live import LiveSettings
-from controller.bus.protocol import Catalog, Keys, Rejection, encode_event, event
+from controller.bus.protocol import Catalog, Keys, Rejection, encode_event, event, fall_event
 from controller.bus.state_record import StateEncoder
+from controller.runtime.fall import Fall
 from controller.runtime.loop_options import Command, LoopContext, TickInfo
 
 POLL_S = 1e-3  # [s] bus thread's sleep between polls of the channels
@@ -89,6 +90,9 @@ class Bus:
         #: The loop's ``LoopContext.divergences`` (appended by the RT thread only; the node passes it).
         self.divergences: list[float] = []
         self._divergences_reported = 0
+        #: The loop's ``LoopContext.falls`` (appended by the RT thread only; the node passes it).
+        self.falls: list[Fall] = []
+        self._falls_reported = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._outbox: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
@@ -239,6 +243,11 @@ class Bus:
                 "targets held, scenario stopped"
             )
             self.publish_event(event("sim_diverged", "", "", message))
+        while self._falls_reported < len(self.falls):
+            fall = self.falls[self._falls_reported]
+            self._falls_reported += 1
+            busy = True
+            self.publish_event(fall_event(fall))
         return busy
 
     def receive(self, key: str, payload: bytes) -> None:

@@ -91,6 +91,11 @@ def state_fields(asm: Assembly) -> list[Field]:
             "s",
             "simulation time of the measured contact wrenches (refreshed at ≤ 100 Hz)",
         ),
+        f("rtf", "f8", (), "", "real-time factor over the controller's last status window (~1 s)"),
+        f("nonrt_p50_ms", "f8", (), "ms", "median snapshot compute time over that window"),
+        f("tick_p99_ms", "f8", (), "ms", "99th percentile of the tick time over that window, waits excluded"),
+        f("rt_cpu", "f8", (), "", "CPU time of the RT thread / wall time over that window"),
+        f("fell_t", "f8", (), "s", "simulation time of the fall since the last reset (NaN: no fall)"),
         f(
             "q",
             "f8",
@@ -140,6 +145,15 @@ def state_fields(asm: Assembly) -> list[Field]:
         f("qp_status", "i4", (), "", "index into the config's qp_statuses (−1: other)"),
         f("qp_iterations", "i4", (), "", "proxsuite iterations"),
         f("age_ticks", "i4", (), "ticks", "age of the dynamics snapshot used"),
+        f(
+            "slowdown",
+            "i4",
+            (),
+            "",
+            "why that window ran slower than real time: index into the config's "
+            "runtime.slowdown_causes (0: it did not)",
+        ),
+        f("fall_cause", "i4", (), "", "index into the config's runtime.fall_causes (−1: no fall)"),
         f("paused", "u1", (), "", "1 while the simulation is paused"),
         f("scenario_running", "u1", (), "", "1 while scripted motions are running"),
         f("qp_ok", "u1", (), "", "1 if the QP was solved on this tick"),
@@ -210,7 +224,9 @@ class StateEncoder:
         q0, v0 = layout.offset("q") // 8, layout.offset("v") // 8
         self._base_quat = self._f[q0 + 3 : q0 + 7]
         self._base_vel = self._f[v0 : v0 + 3]
-        self._scalars = np.zeros(7)  # t, stamp, rt_ms, nonrt_ms, lateness_ms, contact_weight, meas_t
+        # t, stamp, rt_ms, nonrt_ms, lateness_ms, contact_weight, meas_t, rtf, nonrt_p50_ms, tick_p99_ms,
+        # rt_cpu, fell_t
+        self._scalars = np.full(12, math.nan)
         self._meas_t = -math.inf  # [s] sim time of the last measured wrenches
         self._frames = [c.frame for c in asm.contacts]
         self._first_rows = np.asarray([s.start for s in asm.controller.task_slices], dtype=np.intp)
@@ -248,6 +264,13 @@ class StateEncoder:
         sc[3] = info.nonrt_ms
         sc[4] = info.lateness_ns * 1e-6
         sc[5] = live.contact_weight
+        status, fall = ctx.status, ctx.fall.fallen
+        if status is not None:
+            sc[7] = status.window_rtf
+            sc[8] = status.nonrt_p50_ms
+            sc[9] = status.tick_p99_ms
+            sc[10] = status.rt_cpu_share
+        sc[11] = math.nan if fall is None else fall.t
         parts: list[Any] = [sc, state.q, state.v, ctl.kin_rt.com(), out.torque]
         targets, stack = info.targets, ctl.stack
         values = [v for t in targets for v in t.values]
@@ -303,6 +326,8 @@ class StateEncoder:
         i4[1] = _STATUS_CODE.get(out.qp_status, -1)
         i4[2] = out.qp_iterations
         i4[3] = info.age_ticks
+        i4[4] = 0 if status is None else status.slowdown
+        i4[5] = -1 if fall is None else fall.code
         u1[0] = ctx.paused
         u1[1] = gen.motions_running(state.t)
         u1[2] = out.qp_ok

@@ -105,7 +105,8 @@ def torque_figures(
 
 
 def timing_figures(arrays: Mapping[str, Array]) -> dict[str, float]:
-    """Medians and 99th percentiles of the RT and non-RT compute times [ms] and snapshot age [ticks]."""
+    """Medians and 99th percentiles of the RT and non-RT compute times [ms] and snapshot age [ticks], and
+    the oldest snapshot any tick used [ticks]."""
     rt = arrays["rt_ms"][np.isfinite(arrays["rt_ms"])]
     nonrt = arrays["nonrt_ms"][np.isfinite(arrays["nonrt_ms"])]
     age = arrays["age_ticks"][np.isfinite(arrays["age_ticks"])]
@@ -120,4 +121,5 @@ def timing_figures(arrays: Mapping[str, Array]) -> dict[str, float]:
         "nonrt_p99": pct(nonrt, 99),
         "age_ticks_p50": pct(age, 50),
         "age_ticks_p99": pct(age, 99),
+        "age_ticks_max": float(age.max()) if age.size else float("nan"),
     }

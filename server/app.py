@@ -7,11 +7,14 @@ the scene, the gizmos and the panels from the newest state in one ``server.atomi
 
 When the controller is lost (liveliness token gone) or stale (no state for 0.5 s) a banner shows, the
 gizmos hide and the plots freeze; when it comes back the bridge fetches its config again and the loop
-rebuilds: plots cleared, gizmos seeded from the controller's current targets.
+rebuilds: plots cleared, gizmos seeded from the controller's current targets. When the robot fell (the
+state's ``fell_t``) a banner says when and why with the Reset button under it, and the plots stay frozen at
+the fall until a reset.
 """
 
 from __future__ import annotations
 
+import math
 import socket
 import subprocess
 import sys
@@ -29,6 +32,7 @@ import viser
 from controller.bus.zenoh_config import free_endpoint, free_port
 from controller.errors import WbcError
 from controller.runtime.sigterm import popen_holding_sigterm
+from controller.runtime.slowdown import slowdown_text
 from server.bridge import DEFAULT_CONNECT, DEFAULT_ROBOT, Bridge, Poll
 from server.gizmos import TargetGizmos
 from server.panels import Panels
@@ -231,7 +235,7 @@ class StudioApp:
             nonrt = np.asarray(poll.samples["nonrt_ms"], dtype=float)
             self._nonrt.extend(nonrt[np.isfinite(nonrt)].tolist())
             if poll.link == "alive":
-                built.plots.history.extend(poll.samples)
+                built.plots.history.extend(before_the_fall(poll.samples))
         alive = poll.link == "alive"
         with self.server.atomic():
             if self.latest is not None and len(poll.samples):
@@ -281,6 +285,7 @@ class StudioApp:
         paused = " · **paused**" if bool(r["paused"]) else ""
         return (
             f"{head} · method {name}{paused} · t = {float(r['t']):.2f} s  \n"
+            f"{speed_line(r, cfg.deadline)}  \n"
             f"QP {qp}, {int(r['qp_iterations'])} iterations · "
             f"RT p50 {np.percentile(rt, 50):.3f} / p99 {np.percentile(rt, 99):.3f} ms · "
             f"non-RT p50 {np.percentile(nonrt, 50):.2f} ms  \n"
@@ -296,6 +301,35 @@ class StudioApp:
                 pass
         finally:
             self.stop()
+
+
+def before_the_fall(samples: np.ndarray) -> np.ndarray:
+    """The samples the plots take: all of them until the robot fell, none after (the plots freeze at the
+    fall; a reset sends the time back to 0 and they start again)."""
+    names = samples.dtype.names or ()
+    if "fell_t" not in names or not len(samples):
+        return samples
+    fell = np.asarray(samples["fell_t"], dtype=float)
+    keep = ~np.isfinite(fell) | (np.asarray(samples["t"], dtype=float) <= fell)
+    return samples if keep.all() else samples[keep]
+
+
+def speed_line(record: np.void, deadline: str) -> str:
+    """ "**slowed to 0.42× real time**: waiting for the dynamics snapshot (non-RT p50 13.0 ms)", or "real
+    time" — and the deadline (``slowdown.py``: the same words as the controller's status line)."""
+    names = record.dtype.names or ()
+    if "slowdown" not in names:
+        return "real-time factor: not reported by this controller"
+    rtf = float(record["rtf"])
+    text = slowdown_text(
+        rtf, int(record["slowdown"]), float(record["nonrt_p50_ms"]), float(record["tick_p99_ms"]),
+        float(record["rt_cpu"]),
+    )  # fmt: skip
+    mode = f" · deadline {deadline}" if deadline else ""
+    if text:
+        head, _, why = text.partition(": ")
+        return f"**{head}**: {why}{mode}"
+    return (f"real time ({rtf:.2f}×)" if math.isfinite(rtf) else "real time") + mode
 
 
 @contextmanager

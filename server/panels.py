@@ -1,7 +1,9 @@
 """The side panel, generated from the controller's config — never one hand-written block per task.
 
 - **Status**: link (alive / stale / lost), scenario, method, sim time, QP status and iterations, RT tick
-  p50/p99, non-RT time, late ticks, snapshot age, render rate; a banner when the controller is lost.
+  p50/p99, non-RT time, late ticks, snapshot age, render rate, and why the controller runs slower than real
+  time when it does; a banner when the controller is lost, and one when the robot fell ("The robot fell at
+  t = 8.80 s (left foot lost contact) — Reset") with the Reset button right under it.
 - **Weights H_i**: a slider over log₁₀ H_i (10⁰ … 10¹², labelled marks) per task and one for H_{m+1}
   (the contact-wrench weight, task name ``contacts`` on the wire).
 - **Gains**: k_p [1/s²] and k_v [1/s] number fields per task.
@@ -66,7 +68,19 @@ def _gain_command(task: str, gain: str) -> Command:
 
 #: Event kinds shown as a notification as well as in the log (QP failures only in the log: they come in
 #: bursts).
-NOTIFIED_EVENTS = ("rejected", "error", "sim_diverged")
+NOTIFIED_EVENTS = ("rejected", "error", "sim_diverged", "fell")
+
+
+def fall_sentence(record: np.void, causes: tuple[str, ...]) -> str:
+    """ "The robot fell at t = 8.80 s (left foot lost contact)" when the state says it fell, else ""."""
+    try:
+        t, code = float(record["fell_t"]), int(record["fall_cause"])
+    except (ValueError, KeyError):  # a controller without falls in its state
+        return ""
+    if not math.isfinite(t):
+        return ""
+    cause = causes[code] if 0 <= code < len(causes) else f"cause {code}"
+    return f"The robot fell at t = {t:.2f} s ({cause})"
 
 
 @dataclass
@@ -95,8 +109,15 @@ class Panels:
             "Controller lost — waiting for it to come back</div>",
             visible=False,
         )
+        self.fall_banner = gui.add_html("", visible=False)
+        self.fall_reset = gui.add_button("Reset the robot", color="red", visible=False)
+
+        @self.fall_reset.on_click
+        async def _(event: viser.GuiEvent) -> None:
+            self.send("control", {"action": "reset"})
+
         self.status = gui.add_markdown("waiting for the controller …")
-        self._folders: list[Any] = [self.banner, self.status]
+        self._folders: list[Any] = [self.banner, self.fall_banner, self.fall_reset, self.status]
         self._weights()
         self._gains()
         self._controls()
@@ -211,6 +232,7 @@ class Panels:
         elif "stale" in self.banner.content:
             self.banner.content = self.banner.content.replace("not publishing (stale) —", "lost —")
         self.status.content = status
+        self._fall(record if link == "alive" else None)
         for event in events:
             self._event(event, record)
         if record is None or link != "alive":
@@ -233,6 +255,19 @@ class Panels:
                     f.handle.value = self._method_names[index]
             elif abs(float(f.handle.value) - value) > f.tolerance:
                 f.handle.value = value
+
+    def _fall(self, record: np.void | None) -> None:
+        """The fall banner and its Reset button, shown while the state says the robot fell."""
+        sentence = fall_sentence(record, self.config.fall_causes) if record is not None else ""
+        if sentence:
+            content = (
+                "<div style='background:#b71c1c;color:white;padding:6px;border-radius:4px;font-weight:600'>"
+                f"{sentence} — Reset</div>"
+            )
+            if self.fall_banner.content != content:
+                self.fall_banner.content = content
+        if self.fall_banner.visible != bool(sentence):
+            self.fall_banner.visible = self.fall_reset.visible = bool(sentence)
 
     def _event(self, event: Mapping[str, Any], record: np.void | None) -> None:
         kind = str(event.get("kind", "?"))

@@ -111,6 +111,8 @@ class StudioConfig:
     qp_statuses: tuple[str, ...]
     weight_range: tuple[float, float]
     dtype: np.dtype
+    deadline: str = "soft"  # the controller's runtime.deadline ("" from a controller that does not say)
+    fall_causes: tuple[str, ...] = ()  # runtime.fall_causes, indexed by the record's fall_cause
 
     def same_layout(self, other: StudioConfig) -> bool:
         """True if ``other`` has the same scene, tasks, contacts, choices and state layout (values aside)."""
@@ -246,6 +248,9 @@ def parse_config(payload: bytes | str) -> StudioConfig:
         return tuple(str(v["name"]) if isinstance(v, Mapping) else str(v) for v in value)
 
     scenario = doc.get("scenario")
+    runtime = doc.get("runtime") or {}
+    if not isinstance(runtime, Mapping):
+        raise ConfigReplyError(f"config reply: runtime must be an object, got {runtime!r}")
     return StudioConfig(
         robot=str(_get(robot, "name", "robot.")),
         joint_names=tuple(str(j) for j in _get(robot, "joint_names", "robot.")),
@@ -264,4 +269,6 @@ def parse_config(payload: bytes | str) -> StudioConfig:
         qp_statuses=names("qp_statuses"),
         weight_range=_pair(doc.get("commands", {}).get("weight_range", (1.0, 1e12)), "commands.weight_range"),
         dtype=_dtype(_get(doc, "state_layout", "")),
+        deadline=str(runtime.get("deadline", "")),
+        fall_causes=tuple(str(c) for c in runtime.get("fall_causes", ())),
     )

@@ -196,13 +196,17 @@ def test_lockstep_runs_are_bit_for_bit_repeatable() -> None:
     assert result["differing"] == {}
 
 
-def test_slow_nonrt_side_ages_the_snapshot_while_the_rt_rate_and_the_robot_hold() -> None:
+def test_hard_deadline_slow_nonrt_side_ages_the_snapshot_while_the_rt_rate_and_the_robot_hold() -> None:
+    """The hard deadline (a real robot's): the RT thread never waits, whatever the snapshot's age (the soft
+    twin of this test is in test_deadline.py)."""
     com: list[np.ndarray] = []
 
     def hook(ctx: LoopContext, info: TickInfo) -> None:
         com.append(ctx.controller.com().copy())
 
-    options = LoopOptions(nonrt="thread", paced=True, duration_s=2.0, nonrt_delay_s=SLOW_NONRT_S)
+    options = LoopOptions(
+        nonrt="thread", paced=True, duration_s=2.0, nonrt_delay_s=SLOW_NONRT_S, deadline="hard"
+    )
     with ControlLoop(options, on_tick=hook) as loop:
         loop.wait()
     status, ring = loop.status, loop.ring.arrays()
@@ -227,7 +231,9 @@ def _shm_names() -> set[str]:
 @pytest.mark.parametrize("nonrt", ["thread", "process"])
 def test_start_stop_leaves_no_thread_process_or_segment_behind(nonrt: str) -> None:
     threads = set(threading.enumerate())
-    loop = ControlLoop(LoopOptions(nonrt=nonrt, paced=True))
+    # the hard deadline: > 100 ticks in 0.3 s whatever the machine lends the non-RT side (with the soft one a
+    # starved worker slows the ticks down; its clean stop while waiting: test_deadline.py)
+    loop = ControlLoop(LoopOptions(nonrt=nonrt, paced=True, deadline="hard"))
     loop.start()
     segments = set(loop.shared_segments)  # its own: other programs may create segments meanwhile
     assert len(segments) == (3 if nonrt == "process" else 0)

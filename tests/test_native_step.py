@@ -13,10 +13,10 @@ oracle of design.md §4 — never the native result against itself:
 - a 2 s closed-loop run of paper-1 gives the Python backend's task errors to 3 significant digits;
 - bad input raises WbcError and leaves the controller as it was.
 
-Snapshots: native/dynamics.cpp is still a placeholder on this branch, so every snapshot here is the Python
-reference's (``WholeBodyController.reference_snapshot``), which the native step adopts
-(``NativeBackend.handle``; the native core computes its QP terms). The closed-loop run gets them through the
-fixture ``python_snapshots``: drop it once the native snapshot lands.
+Snapshots: at recorded states every snapshot is the Python reference's
+(``WholeBodyController.reference_snapshot``), which the native step adopts (``NativeBackend.handle``; the
+native core computes its QP terms), so that the two ticks compare on one snapshot; the closed-loop run uses
+each backend's own (tests/test_native_snapshot.py compares the snapshots).
 """
 
 from __future__ import annotations
@@ -417,7 +417,7 @@ def test_retry_on_a_fresh_solver_recovery_and_fallback_match_python(tmp_path: Pa
     assert statuses[0] == (True, 3) and statuses[-1] == (False, 5)  # solved, then a run of failures at 5
     assert nat.controller.native is not None and nat.controller.native.core.qp_retries == 1
     for asm in (py, nat):
-        asm.controller.reset()
+        asm.controller.reset_solvers()
     tick = rec.ticks[300]
     python = py.controller.step(tick.q, tick.v, tick.targets, tick.snapshot)
     native = nat.controller.step(tick.q, tick.v, tick.targets, tick.snapshot)
@@ -425,21 +425,46 @@ def test_retry_on_a_fresh_solver_recovery_and_fallback_match_python(tmp_path: Pa
     assert_same_tick(native, python, nat.controller, py.controller)
 
 
+def test_renewed_solver_matches_python(tmp_path: Path) -> None:
+    """The soft deadline's re-solve (WholeBodyController.renew_solver): after a run of capped failures the
+    next solve runs on a fresh solver at the full cap with no second retry inside it, keeping the last good
+    ρ as its fallback — tick by tick as on the Python backend, then back to warm-started ticks."""
+    path = early("paper-2", tmp_path / "capped", "qp_max_iter = 4\n")
+    rec = record(early("paper-2", tmp_path), 0.34, set(range(300, 330)) | {0})
+    py, nat = pair(path, rec.ticks[0])
+    for t in range(300, 320):  # into the run of failures
+        tick = rec.ticks[t]
+        assert_same_tick(
+            nat.controller.step(tick.q, tick.v, tick.targets, tick.snapshot),
+            py.controller.step(tick.q, tick.v, tick.targets, tick.snapshot),
+            nat.controller,
+            py.controller,
+        )
+    assert nat.controller.native is not None
+    retries = nat.controller.native.core.qp_retries
+    statuses = []
+    for t in range(320, 330):
+        tick = rec.ticks[t]
+        if t in (320, 325):
+            for asm in (py, nat):
+                asm.controller.renew_solver()
+        python = py.controller.step(tick.q, tick.v, tick.targets, tick.snapshot)
+        native = nat.controller.step(tick.q, tick.v, tick.targets, tick.snapshot)
+        assert_same_tick(native, python, nat.controller, py.controller)
+        statuses.append((native.qp_ok, native.qp_iterations))
+    assert nat.controller.native.core.qp_retries == retries  # a renewed solve is not retried
+    # the renewed solves ran at the full cap (4 here), the failures after them at RECOVERY_ITERATIONS (5)
+    assert [s[1] for s in statuses] == [4, 5, 5, 5, 5, 4, 5, 5, 5, 5]
+
+
 # ---- closed loop -------------------------------------------------------------------------------------------
 
 
-@pytest.fixture
-def python_snapshots(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    """Every controller's non-RT snapshot from the Python reference, adopted by a native-backend step: the
-    native snapshot (native/dynamics.cpp) is a placeholder on this branch. Drop this fixture once it lands."""
-    monkeypatch.setattr(WholeBodyController, "snapshot", WholeBodyController.reference_snapshot)
-    yield
-
-
 @pytest.mark.slow
-def test_two_seconds_closed_loop_give_the_python_task_errors(tmp_path: Path, python_snapshots: None) -> None:
-    """paper-1 lock-step for 2 s (the CoM move from t = 0.2 s) on each backend: every task's error figures
-    agree to 3 significant digits, and the native run stepped on the native core throughout."""
+def test_two_seconds_closed_loop_give_the_python_task_errors(tmp_path: Path) -> None:
+    """paper-1 lock-step for 2 s (the CoM move from t = 0.2 s) on each backend, each with its own snapshot:
+    every task's error figures agree to 3 significant digits, and the native run stepped on the native core
+    throughout."""
     path = early("paper-1", tmp_path)
     summaries = {}
     for backend in ("python", "native"):

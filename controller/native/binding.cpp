@@ -210,6 +210,7 @@ NB_MODULE(_native, m) {
           "q"_a, "v"_a, "targets"_a, "snapshot"_a, "measured"_a, "out"_a.noconvert(), Release())
       .def("measure", &wbc::Controller::measure, "q"_a, "v"_a, Release())
       .def("hold_targets", &wbc::Controller::hold_targets, "q"_a, "v"_a, "out"_a.noconvert(), Release())
+      .def("renew", &wbc::Controller::renew, Release())
       .def("reset", &wbc::Controller::reset, Release())
       .def("set_weights", &wbc::Controller::set_weights, "task_weights"_a, "contact_weight"_a, Release())
       .def("set_torque_limit", &wbc::Controller::set_torque_limit, "limit"_a, Release())

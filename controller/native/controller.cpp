@@ -262,6 +262,11 @@ void Controller::hold_targets(const ConstRef& q, const ConstRef& v, Eigen::Ref<E
   impl_->rt.hold_targets(q, v, targets);
 }
 
+void Controller::renew() {
+  std::lock_guard<std::mutex> lock(impl_->rt_mutex);
+  impl_->rt.renew();
+}
+
 void Controller::reset() {
   std::lock_guard<std::mutex> lock(impl_->rt_mutex);
   impl_->rt.reset();

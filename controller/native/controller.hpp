@@ -86,7 +86,8 @@ class Controller {
   void measure(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v);
   void hold_targets(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
                     Eigen::Ref<Eigen::VectorXd> targets);
-  void reset();
+  void renew();  // the next step solves on a fresh QP solver (WholeBodyController.renew_solver)
+  void reset();  // the QP's warm start and the last applied torque (WholeBodyController.reset_solvers)
   void set_weights(const std::vector<double>& task_weights, double contact_weight);
   void set_torque_limit(const Eigen::Ref<const Eigen::VectorXd>& limit);
   void set_gains(int task, double kp, double kv);  // NaN keeps a gain

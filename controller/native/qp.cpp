@@ -118,6 +118,7 @@ struct TaskOrientedQp::Impl {
   pq::dense::QP<double> qp;
   bool initialised = false;
   bool solved_last = true;
+  bool renewed = false;  // the next solve runs on a solver renew() made fresh
   int retries = 0;
 
   Impl(int n_var_, int n_eq_, int n_in_) : qp(n_var_, n_eq_, n_in_) {}
@@ -399,6 +400,8 @@ const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& r
     if (row_upper.size()) q.u.tail(nb) = row_upper; else q.u.tail(nb).setConstant(kInf);
   }
   auto& qp = q.qp;
+  const bool renewed = q.renewed;
+  q.renewed = false;
   if (!q.initialised) {
     qp.init(q.h, q.g, q.a, q.b, q.c, q.l, q.u);
     q.initialised = true;
@@ -408,7 +411,7 @@ const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& r
     q.load_tick();
   }
   qp.solve();
-  if (!solved(qp.results.info.status) && q.solved_last) {
+  if (!solved(qp.results.info.status) && q.solved_last && !renewed) {
     // The preconditioner is only refreshed at init; when the active set changes a lot (a CoP reaching its
     // bound) the stale one can stall the solver. Retry once on a fresh solver, cold, with a preconditioner
     // computed for this very problem (qp.py: 5 iterations where 200 failed).
@@ -419,7 +422,7 @@ const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& r
   }
   const pq::QPSolverOutput status = qp.results.info.status;
   const bool ok = solved(status) && std::isfinite(qp.results.x.sum());
-  if (ok != q.solved_last)  // leaving or entering a run of failures
+  if (ok != q.solved_last || renewed)  // leaving or entering a run of failures
     qp.settings.max_iter = ok ? q.max_iter : kRecoveryIterations;
   q.solved_last = ok;
   if (ok) q.x_prev = qp.results.x;  // else: the last good ρ
@@ -437,8 +440,21 @@ const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& r
   return r;
 }
 
+void TaskOrientedQp::renew() {
+  // qp.py's renew: the next problem on a fresh solver, cold, at the full iteration cap, its matrices rebuilt
+  // from the next snapshot; the last solution stays the fallback if that solve fails too
+  Impl& q = *impl_;
+  q.make_fresh();
+  q.qp.settings.max_iter = q.max_iter;
+  q.initialised = false;
+  q.snapshot.reset();
+  q.current = nullptr;
+  q.renewed = true;
+}
+
 void TaskOrientedQp::reset() {
   Impl& q = *impl_;
+  q.renewed = false;
   q.initialised = false;
   q.snapshot.reset();
   q.current = nullptr;

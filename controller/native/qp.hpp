@@ -51,6 +51,7 @@ class TaskOrientedQp {
                         const Eigen::Ref<const Eigen::VectorXd>& contact_drift,
                         const Eigen::Ref<const Eigen::VectorXd>& row_lower,
                         const Eigen::Ref<const Eigen::VectorXd>& row_upper);
+  void renew();  // the next solve on a fresh solver, the last solution kept as its fallback (qp.py's renew)
   void reset();  // forget the warm start (a reset of the robot)
   const QpResult& result() const;  // of the last solve
 

@@ -185,6 +185,11 @@ StepInfo RtController::step(const ConstRef& q, const ConstRef& v, const ConstRef
   return info;
 }
 
-void RtController::reset() { qp_->reset(); }
+void RtController::renew() { qp_->renew(); }
+
+void RtController::reset() {
+  qp_->reset();
+  last_torque_.setZero();
+}
 
 }  // namespace wbc

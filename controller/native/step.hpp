@@ -43,7 +43,8 @@ class RtController {
   StepInfo step(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
                 const Eigen::Ref<const Eigen::VectorXd>& targets, const SnapshotPtr& snap, bool measured,
                 Eigen::Ref<Eigen::VectorXd> out);
-  void reset();  // the QP's warm start (a reset of the robot)
+  void renew();  // the next tick solves on a fresh QP solver (WholeBodyController.renew_solver)
+  void reset();  // the QP's warm start and the last applied torque (a reset of the robot)
 
  private:
   const pinocchio::Model& model_;

@@ -178,9 +178,17 @@ class WholeBodyController:
         if self.native is not None:
             self.native.core.set_gains(index, math.nan if kp is None else kp, math.nan if kv is None else kv)
 
-    def reset(self) -> None:
-        """Forget the QP's warm start (a reset of the robot)."""
+    def renew_solver(self) -> None:
+        """The next :meth:`step` solves on a fresh QP solver (``TaskOrientedQp.renew``), the last solution
+        kept as its fallback."""
+        self.qp.renew()
+        if self.native is not None:
+            self.native.core.renew()
+
+    def reset_solvers(self) -> None:
+        """Forget every warm start and the last applied torque (a reset of the robot)."""
         self.qp.reset()
+        self._last_torque = np.zeros(self.torque_limit.size)
         if self.native is not None:
             self.native.core.reset()
 

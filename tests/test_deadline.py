@@ -224,8 +224,12 @@ def test_a_failed_qp_is_solved_again_on_a_fresh_solver_before_the_sim_steps(dead
     def hook(ctx: LoopContext, info: TickInfo) -> None:
         outputs[info.tick] = info.output.qp_ok  # the output whose torque steps the simulation
 
+    # the Python backend: _Failing injects the failures into its QP (the native renew is compared with the
+    # Python one tick by tick in test_native_step.py)
+    source = AssemblySource(backend="python")
     loop = ControlLoop(
-        LoopOptions(nonrt="thread", paced=True, duration_s=0.3, deadline=deadline), on_tick=hook
+        LoopOptions(nonrt="thread", paced=True, duration_s=0.3, deadline=deadline, source=source),
+        on_tick=hook,
     )
     failing = _Failing(loop, fail, both)
     with loop:

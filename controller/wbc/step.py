@@ -245,8 +245,10 @@ class WholeBodyController:
         return self.kin_rt.com()
 
     def task_values(self) -> list[Array]:
-        """Measured part values of every task at the last tick, task by task, part by part."""
-        if self._native_stepped and self.native is not None:
+        """Measured part values of every task at the last tick, task by task, part by part. On the native
+        backend always the native core's: this package's task stack only evaluates the tasks in a tick of
+        its own (a :meth:`measure` since moves only the kinematics)."""
+        if self.native is not None:
             return self.native.values(self.native.core.task_values())
         return self.stack.flat_values()
 

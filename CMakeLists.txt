@@ -62,6 +62,7 @@ add_library(wbc_core STATIC
   ${WBC_NATIVE}/capture.cpp
   ${WBC_NATIVE}/qp.cpp
   ${WBC_NATIVE}/step.cpp
+  ${WBC_NATIVE}/nonrt_thread.cpp
   ${WBC_NATIVE}/controller.cpp)
 target_include_directories(wbc_core PUBLIC ${WBC_NATIVE})
 set_target_properties(wbc_core PROPERTIES

@@ -22,7 +22,7 @@ the new one is faded out linearly over :data:`SWITCH_BLEND_TICKS` ticks.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -133,6 +133,12 @@ class MultiMethodController(WholeBodyController):
     def snapshot(self, q: Array, tick: int = 0, method: str | None = None) -> DynamicsSnapshot:
         """The snapshot for ``method`` (default: the active one) at q (the non-RT thread's work)."""
         return super().snapshot(q, tick, RESOLUTION[method or self.method])
+
+    def snapshot_soon(
+        self, q: Array, tick: int = 0, method: str | None = None
+    ) -> Callable[[], DynamicsSnapshot]:
+        """:meth:`snapshot`, started now and claimed by calling the returned function."""
+        return super().snapshot_soon(q, tick, RESOLUTION[method or self.method])
 
     # ---- RT -----------------------------------------------------------------------------------------
     def prepare(self, snap: DynamicsSnapshot) -> None:

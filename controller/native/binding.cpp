@@ -196,6 +196,9 @@ NB_MODULE(_native, m) {
             return mutable_handle(self.snapshot(q, tick, resolution));
           },
           "q"_a, "tick"_a, "resolution"_a = "", Release())
+      .def("snapshot_begin", &wbc::Controller::snapshot_begin, "q"_a, "tick"_a, "resolution"_a = "", Release())
+      .def(
+          "snapshot_end", [](wbc::Controller& self) { return mutable_handle(self.snapshot_end()); }, Release())
       .def(
           "adopt", [](const wbc::Controller& self, const Snapshot& snap) { return mutable_handle(self.adopt(snap)); },
           "snapshot"_a, Release())

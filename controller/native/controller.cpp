@@ -1,6 +1,8 @@
 // controller.hpp: the Robot and the Controller facade over the model, the non-RT snapshot and the RT step.
 #include "controller.hpp"
 
+#include "nonrt_thread.hpp"
+
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/crba.hpp>
@@ -174,6 +176,8 @@ struct Controller::Impl {
   std::vector<PlaneContact> contacts;
   QpTermsSpec terms;
   std::mutex nonrt_mutex;
+  // declared last, so destroyed first: its job reads the members above
+  NonRtThread nonrt_thread;
 
   explicit Impl(const ControllerSpec& s)
       : model(build_model(s.model)),
@@ -220,6 +224,14 @@ SnapshotPtr Controller::snapshot(const ConstRef& q, long tick, const std::string
   return compute_snapshot(impl_->nonrt_kin, impl_->nonrt_stack, impl_->contacts, q, tick,
                           impl_->spec.settings.decomposition, how, impl_->terms);
 }
+
+void Controller::snapshot_begin(const ConstRef& q, long tick, const std::string& resolution) {
+  if (q.size() != impl_->model.nq) throw Error("q has " + std::to_string(q.size()) + " entries; nq = " + std::to_string(impl_->model.nq));
+  Eigen::VectorXd at = q;  // the job's own copy: the caller's array may change before the job runs
+  impl_->nonrt_thread.post([this, at = std::move(at), tick, resolution] { return snapshot(at, tick, resolution); });
+}
+
+SnapshotPtr Controller::snapshot_end() { return impl_->nonrt_thread.wait(); }
 
 SnapshotPtr Controller::adopt(DynamicsSnapshot snap) const {
   const Eigen::Index k = impl_->model.nv - 6;

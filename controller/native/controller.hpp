@@ -75,6 +75,10 @@ class Controller {
 
   // ---- non-RT side (its own kinematics and lock)
   SnapshotPtr snapshot(const Eigen::Ref<const Eigen::VectorXd>& q, long tick, const std::string& resolution);
+  // The same snapshot on the controller's own non-RT thread (nonrt_thread.hpp): begin returns at once,
+  // end waits for it (and rethrows its error).
+  void snapshot_begin(const Eigen::Ref<const Eigen::VectorXd>& q, long tick, const std::string& resolution);
+  SnapshotPtr snapshot_end();
   // A snapshot computed elsewhere (the Python reference, a worker process), with its QP terms added here.
   SnapshotPtr adopt(DynamicsSnapshot snap) const;
 

@@ -115,13 +115,15 @@ def _loop(
     ctl = asm.controller
     frames = [c.frame for c in asm.contacts]
     last_report = time.perf_counter()
+    state = sim.state()
     for tick in range(n):
-        state = sim.state()
         snap, nonrt_ms = snapshots.at(tick, state.q)
         targets = asm.targets.at(state.t)
         out = ctl.step(state.q, state.v, targets, snap)
         sim.apply(out.torque)
         sim.step()
+        following = sim.state()
+        snapshots.prefetch(tick + 1, following.q)  # computed (natively) while this tick is recorded
         meas = sim.stacked_wrenches(frames)
         com = ctl.com()  # at the state this tick controlled, like the task errors
         com_target = targets[com_index].values[0] if com_index is not None else None
@@ -133,6 +135,7 @@ def _loop(
         if progress is not None and now - last_report > 0.5:
             progress(state.t, duration)
             last_report = now
+        state = following
     return None
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,6 +65,8 @@ class LockstepSnapshots:
         self._current: DynamicsSnapshot | None = None
         self._pending: DynamicsSnapshot | None = None
         self._first_used = False
+        # (tick, q, claim) of a synchronous snapshot started ahead by prefetch
+        self._soon: tuple[int, Array, Callable[[], DynamicsSnapshot]] | None = None
         #: Time spent waiting for the worker [s].
         self.waited_s = 0.0
 
@@ -88,7 +91,7 @@ class LockstepSnapshots:
         self._first_used = True
         if tick % self.every == 0 and tick > 0:
             if not self.pipelined:
-                self._current = self.controller.snapshot(q, tick)
+                self._current = self._synchronous(tick, q)
             elif self._worker is None:
                 self._current, self._pending = self._pending, self.controller.snapshot(q, tick)
             else:
@@ -101,6 +104,28 @@ class LockstepSnapshots:
         assert snap is not None
         fresh = snap is not previous
         return snap, snap.compute_ns * 1e-6 if fresh else math.nan
+
+    def prefetch(self, tick: int, q: Array) -> None:
+        """The synchronous schedule's snapshot for ``tick`` at ``q``, started now if that tick takes one:
+        on the native backend it is computed on the native core's non-RT thread while the caller finishes
+        the previous tick (records it), and :meth:`at` claims it — the same snapshot as computed there."""
+        if self.pipelined or tick % self.every != 0 or tick <= 0:
+            return
+        self._claim_soon()  # one at a time
+        self._soon = (tick, np.array(q, dtype=float), self.controller.snapshot_soon(q, tick))
+
+    def _synchronous(self, tick: int, q: Array) -> DynamicsSnapshot:
+        soon = self._soon
+        if soon is not None and soon[0] == tick and np.array_equal(soon[1], q):
+            self._soon = None
+            return soon[2]()
+        self._claim_soon()  # started for another tick or state (a reset moved the sim): not this one's
+        return self.controller.snapshot(q, tick)
+
+    def _claim_soon(self) -> None:
+        soon, self._soon = self._soon, None
+        if soon is not None:
+            soon[2]()
 
     def _wait_for(self, tick: int) -> DynamicsSnapshot:
         worker = self._worker
@@ -122,7 +147,8 @@ class LockstepSnapshots:
         return snap
 
     def close(self) -> None:
-        """Stop the worker process, if any (idempotent)."""
+        """Stop the worker process, if any, and claim a prefetched snapshot (idempotent)."""
+        self._claim_soon()
         if self._worker is not None:
             self._worker.stop()
             self._worker = None

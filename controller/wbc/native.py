@@ -16,7 +16,7 @@ source is newer than the compiled module (``pip install --no-build-isolation -e 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -222,10 +222,22 @@ class NativeBackend:
 
     # ---- snapshots
     def snapshot(self, q: np.ndarray, tick: int, resolution: str, task_slices: tuple[slice, ...]) -> Any:
-        """The native snapshot at q as a ``DynamicsSnapshot`` (arrays copied out; ``native``: its handle)."""
+        """The native snapshot at q as a ``DynamicsSnapshot`` (``native``: its handle)."""
+        return self.wrap(self.core.snapshot(np.asarray(q, dtype=float), tick, resolution), task_slices)
+
+    def snapshot_soon(
+        self, q: np.ndarray, tick: int, resolution: str, task_slices: tuple[slice, ...]
+    ) -> Callable[[], Any]:
+        """Start the snapshot at q on the native core's own non-RT thread (``native/nonrt_thread.hpp``) and
+        return the function that waits for it: the caller's Python work overlaps the computation."""
+        self.core.snapshot_begin(np.asarray(q, dtype=float), tick, resolution)
+        return lambda: self.wrap(self.core.snapshot_end(), task_slices)
+
+    @staticmethod
+    def wrap(handle: Any, task_slices: tuple[slice, ...]) -> Any:
+        """A native snapshot handle as a ``DynamicsSnapshot`` (its arrays are views of the handle's)."""
         from controller.wbc.dynamics import DynamicsSnapshot
 
-        handle = self.core.snapshot(np.asarray(q, dtype=float), tick, resolution)
         return DynamicsSnapshot(
             tick=int(handle.tick),
             q=np.asarray(handle.q),

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -199,6 +199,19 @@ class WholeBodyController:
         if self.native is not None:
             return self.native.snapshot(q, tick, resolution or self.settings.resolution, self.task_slices)
         return self.reference_snapshot(q, tick, resolution)
+
+    def snapshot_soon(
+        self, q: Array, tick: int = 0, resolution: str | None = None
+    ) -> Callable[[], DynamicsSnapshot]:
+        """:meth:`snapshot` started now and claimed by calling the returned function: on the native backend
+        it runs on the native core's non-RT thread meanwhile (the same function on the same q: the same
+        snapshot); on the Python backend it is computed here, before returning."""
+        if self.native is not None:
+            return self.native.snapshot_soon(
+                q, tick, resolution or self.settings.resolution, self.task_slices
+            )
+        snap = self.reference_snapshot(q, tick, resolution)
+        return lambda: snap
 
     def reference_snapshot(self, q: Array, tick: int = 0, resolution: str | None = None) -> DynamicsSnapshot:
         """The snapshot at q as this package computes it (the Python reference), whatever the backend: a

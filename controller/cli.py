@@ -4,7 +4,8 @@ Bare ``wbc-studio`` runs the studio: the controller (spawned) and the web page (
 Subcommands: ``headless`` (a scenario without a browser), ``controller`` (sim + control paced at 1 kHz as a
 Zenoh peer until Ctrl-C, a status line per second), ``server`` (the web page alone, a client of a running
 controller), ``send``, ``echo`` and ``probe`` (clients of a running controller), ``bench`` (the
-computation-cost benchmark), ``compare`` (one scenario with several methods, overlay figures and a table).
+computation-cost benchmark), ``bus-bench`` and ``load-bench`` (the controller publishing, and beside busy
+loops), ``compare`` (one scenario with several methods, overlay figures and a table).
 """
 
 from __future__ import annotations
@@ -66,6 +67,19 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--method", choices=_METHODS, default="proposed", help=_METHOD_HELP + "; Table 3 times all of them"
     )
+    lb = sub.add_parser(
+        "load-bench",
+        help="scenario #1's CoM move beside busy loops, per snapshot-age bound, vs lock-step (JSON)",
+    )
+    lb.add_argument("--out", type=Path, required=True, help="output directory")
+    lb.add_argument(
+        "--runs",
+        default="1,3,5,10",
+        help="comma-separated max snapshot ages [ticks], or 'hard' for the hard deadline (default: 1,3,5,10)",
+    )
+    lb.add_argument("--stand", type=float, default=30.0, help="wall time standing before the move [s]")
+    lb.add_argument("--busy", type=int, default=2, help="busy-looping processes beside the controller")
+    lb.add_argument("--repeat", type=int, default=1, help="rounds over --runs (alternated)")
     m = sub.add_parser("compare", help="one scenario with several methods: overlay figures and a table")
     m.add_argument("--scenario", required=True, help="scenario name or path")
     m.add_argument(
@@ -273,6 +287,34 @@ def _bus_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_bench(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from controller.bench.load import run_load_bench
+
+    zenoh.init_log_from_env_or("error")
+    runs = [r.strip() for r in args.runs.split(",") if r.strip()]
+    for r in runs:
+        if r != "hard" and not r.isdigit():
+            raise WbcError(f"--runs: {r!r} is neither a snapshot age in ticks nor 'hard'")
+    result = run_load_bench(
+        args.out, runs, args.stand, args.busy, args.repeat, lambda m: print(f"load-bench: {m}", flush=True)
+    )
+    ref = result["lockstep"]
+    print(
+        f"lock-step: CoM error mean {ref['com_error_mm']['mean']:.4f} max {ref['com_error_mm']['max']:.4f} mm"
+    )
+    for run in result["runs"]:
+        print(
+            f"{' '.join(run['extra_arguments']):24s} rtf {run['rtf']['measured']:.3f}  "
+            f"age max {run['age_ticks']['max']}  falls {run['events']['fell']}  "
+            f"CoM error mean {run['com_error_mm']['mean']:.4f} max {run['com_error_mm']['max']:.4f} mm  "
+            f"bounds passed beyond lock-step: {'; '.join(run['passed_beyond_lockstep']) or 'none'}"
+        )
+    print(f"wrote {args.out}/load_bench.json")
+    return 0
+
+
 def _echo(args: argparse.Namespace) -> int:
     import zenoh
 
@@ -414,6 +456,8 @@ def main(argv: list[str] | None = None) -> int:
             return _probe(args)
         if args.command == "bus-bench":
             return _bus_bench(args)
+        if args.command == "load-bench":
+            return _load_bench(args)
         if args.command == "server":
             from server.cli_studio import run_server
 

@@ -12,11 +12,19 @@ drags) every ~0.5 s for S seconds. Prints:
   state publication; p50 and p90 [ms], and its two halves: until the studio's gizmo callback sends the
   target (browser + viser), and from there on. Drags whose goal did not move within 2 s of the last pointer
 move are counted apart.
+
+With ``--stand`` nothing is dragged: the page stays open for S seconds while the robot stands, and the
+run prints (JSON) whether it stood — its CoM height against the height at the start, from the state records,
+and whether a fall was reported — how much slower than real time the controller ran (sim time over wall time
+from the records, and the records' own ``rtf`` and ``slowdown``), and what the page's status block said
+about it, read from the page once a second (the speed line: "slowed to 0.42× real time: waiting for …").
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import re
 import sys
 import threading
 import time
@@ -27,6 +35,8 @@ import numpy as np
 import zenoh
 
 from controller.bus.state_record import decode
+from controller.runtime.machine import LoadMeter
+from controller.runtime.slowdown import CAUSES
 from server.app import StudioApp, local_studio
 from server.bridge import client_config
 from server.browser import SCENE_CANVAS, SMALL_VIEWPORT, chromium, open_live_page, project
@@ -45,6 +55,7 @@ class StateWatch:
         self._states = states
         self._dtype = dtype
         self.goals: deque[tuple[float, float]] = deque(maxlen=20_000)
+        self.kept: list[np.void] = []  # every 50th record (~10 Hz at the default 500 Hz)
         self.newest: np.void | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="measure-states", daemon=True)
@@ -58,6 +69,8 @@ class StateWatch:
                 continue
             record = decode(self._dtype, sample.payload.to_bytes())
             self.newest = record
+            if int(record["tick"]) % 100 == 0:
+                self.kept.append(record)
             self.goals.append((time.monotonic(), float(record["task.com.goal"][2])))
 
     def latest(self) -> np.void:
@@ -81,6 +94,9 @@ class StateWatch:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m server.measure", description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0, help="length of the dragging run [s]")
+    parser.add_argument(
+        "--stand", action="store_true", help="no drags: does the robot stand, and what does the page say"
+    )
     args = parser.parse_args(argv)
     with local_studio() as (app, endpoint), zenoh.open(client_config(endpoint)) as session:
         states = session.declare_subscriber("wbc/comanplus/state", zenoh.handlers.RingChannel(64))
@@ -90,11 +106,55 @@ def main(argv: list[str] | None = None) -> int:
         try:
             with chromium(SMALL_VIEWPORT) as context:
                 page = open_live_page(context, app.url)
+                if args.stand:
+                    print(json.dumps(_stand_run(page, watch, args.seconds), indent=2, ensure_ascii=False))
+                    return 0
                 result = _drag_run(app, page, watch, args.seconds)
         finally:
             watch.stop()
     _report(*result)
     return 0
+
+
+#: The speed line of the page's status block (``server.app.speed_line``).
+SPEED_LINE = re.compile(r"slowed to \d+\.\d\d× real time: [^·\n]*|real time( \(\d+\.\d\d×\))?")
+
+
+def _stand_run(page: Any, watch: StateWatch, seconds: float) -> dict[str, Any]:
+    """The robot standing with the page open for ``seconds`` [s]: the figures ``--stand`` prints."""
+    first = watch.latest()
+    meter = LoadMeter()
+    meter.start()
+    t0, said = time.monotonic(), []
+    status = page.get_by_text(SPEED_LINE).first
+    while time.monotonic() < t0 + seconds:
+        time.sleep(1.0)
+        found = SPEED_LINE.search(status.inner_text()) if status.count() else None
+        said.append(found.group(0).strip() if found else "")
+    last = watch.latest()
+    wall = time.monotonic() - t0
+    meter.stop()
+    kept = np.array([r for r in watch.kept if r["tick"] >= first["tick"]], dtype=first.dtype)
+    z = np.concatenate([[first["com"][2]], kept["com"][:, 2], [last["com"][2]]])
+    slowed = [line for line in said if line.startswith("slowed to")]
+    return {
+        "seconds": wall,
+        "com_z_start_m": float(first["com"][2]),
+        "com_z_max_deviation_mm": 1e3 * float(np.max(np.abs(z - z[0]))),
+        "fell": bool(np.isfinite(kept["fell_t"]).any() or np.isfinite(last["fell_t"])),
+        "fall_banner_on_page": page.get_by_text("The robot fell", exact=False).count() > 0,
+        "rtf_measured": (float(last["t"]) - float(first["t"])) / wall,
+        "rtf_reported_median": float(np.nanmedian(kept["rtf"])),
+        "slowdown": {name: int(np.sum(kept["slowdown"] == i)) for i, name in enumerate(CAUSES)},
+        "snapshot_age_max_ticks": int(kept["age_ticks"].max()),
+        "late_tick_fraction": (int(last["late_ticks"]) - int(first["late_ticks"]))
+        / max(int(last["tick"]) - int(first["tick"]), 1),
+        "page_reads": len(said),
+        "page_said_slowed": len(slowed),
+        "page_last_slowed_line": slowed[-1] if slowed else "",
+        "page_said_real_time": sum(line.startswith("real time") for line in said),
+        "machine_busy_cores": meter.busy_cores,
+    }
 
 
 def _drag_run(app: StudioApp, page: Any, watch: StateWatch, seconds: float) -> tuple[Any, ...]:

@@ -104,7 +104,7 @@ def _deadline_arguments(parser: argparse.ArgumentParser, prefix: str = "") -> No
         "--max-snapshot-age",
         type=int,
         help=prefix + "soft deadline: the oldest dynamics snapshot a tick may step the simulation with "
-        "[ticks], 0-1000 (default: 3)",
+        "[ticks], 0-1000 (default: 0, the snapshot of the tick's own state: lock-step physics)",
     )
 
 

@@ -313,7 +313,7 @@ def test_controller_settings_file_and_flags(tmp_path: Path) -> None:
 
 def test_the_runtime_table_sets_the_deadline_and_rejects_what_it_does_not_know(tmp_path: Path) -> None:
     shipped = load_settings(ROOT / "config" / "controller.toml")
-    assert (shipped.deadline, shipped.max_snapshot_age, shipped.snapshot_timeout_s) == ("soft", 3, 10.0)
+    assert (shipped.deadline, shipped.max_snapshot_age, shipped.snapshot_timeout_s) == ("soft", 0, 10.0)
     file = tmp_path / "controller.toml"
     file.write_text('[runtime]\ndeadline = "hard"\nmax_snapshot_age = 5\nsnapshot_timeout_s = 2.5\n')
     settings = load_settings(file)
@@ -373,7 +373,7 @@ def test_the_record_says_why_the_loop_is_slow_and_when_the_robot_fell(
     assert reply["runtime"]["fall_causes"][1:4] == [
         "left foot lost contact", "right foot lost contact", "left hand lost contact",
     ]  # fmt: skip
-    assert (reply["runtime"]["deadline"], reply["runtime"]["max_snapshot_age"]) == ("soft", 3)
+    assert (reply["runtime"]["deadline"], reply["runtime"]["max_snapshot_age"]) == ("soft", 0)
 
 
 def test_the_encoded_record_carries_the_tick(assembled: tuple[Assembly, Sim]) -> None:

@@ -164,8 +164,8 @@ def test_async_headless_runs_the_real_threads_and_says_so(tmp_path: Path) -> Non
     assert summary["snapshot_every"] == 0  # asynchronous: the age is whatever the non-RT side achieves
     assert summary["fell"] is False and summary["qp"]["failures"] == 0
     assert summary["timing_ms"]["age_ticks_p99"] >= 0
-    assert summary["async"]["deadline"] == "soft" and summary["async"]["max_snapshot_age"] == 3
-    assert summary["timing_ms"]["age_ticks_max"] <= 3  # the soft deadline's bound on every tick
+    assert summary["async"]["deadline"] == "soft" and summary["async"]["max_snapshot_age"] == 0
+    assert summary["timing_ms"]["age_ticks_max"] == 0  # the soft deadline's bound on every tick
 
 
 def test_async_headless_takes_the_deadline_and_lockstep_refuses_it(

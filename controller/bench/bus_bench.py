@@ -54,7 +54,10 @@ def run_bus_bench(
 ) -> dict[str, Any]:
     """Run the A/B measurement and write ``DIR/bus_bench.json``; return its object."""
     say = progress or (lambda _: None)
-    settings = ControllerSettings(state_rate_hz=rate_hz, listen=endpoint, publisher=publisher)
+    # the hard deadline: late ticks are the figure, and a soft deadline waits for the snapshot instead
+    settings = ControllerSettings(
+        state_rate_hz=rate_hz, listen=endpoint, publisher=publisher, deadline="hard"
+    )
     duration = windows * window_s
     node = ControllerNode(settings, replace(LoopOptions(), ring_ticks=round(duration * 1000) + 10_000))
     meter = LoadMeter()

@@ -169,12 +169,16 @@ def run_bench(
 
     Args:
         sizes: :data:`FULL` (≥ 1000 samples per figure, 60 s interactive) or :data:`QUICK`.
-        interactive: Loop options of the interactive section (default: ``LoopOptions()``, paper-1).
+        interactive: Loop options of the interactive section (default: ``LoopOptions(deadline="hard")``,
+            paper-1: does the loop keep 1 kHz).
         progress: Receives one line per section.
         method: Method of the rt_ms/nonrt_ms and interactive sections (Table 3 always times all of them).
     """
     ticks, warmup, reps, seconds = sizes.ticks, sizes.warmup, sizes.reps, sizes.interactive_s
-    interactive = dataclasses.replace(interactive or LoopOptions(), duration_s=seconds, paced=True)
+    # the hard deadline: the interactive figures say whether the loop keeps 1 kHz, which a soft one would
+    # not try to (it waits for the snapshot instead)
+    given = interactive or LoopOptions(deadline="hard")
+    interactive = dataclasses.replace(given, duration_s=seconds, paced=True)
     interactive = dataclasses.replace(
         interactive, source=dataclasses.replace(interactive.source, method=method)
     )

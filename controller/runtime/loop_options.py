@@ -37,9 +37,11 @@ NONRT_KINDS: tuple[str, ...] = ("process", "thread")
 DEADLINES: tuple[str, ...] = ("soft", "hard")
 
 
-#: Soft deadline: the oldest snapshot a tick may step the simulation with, by default [ticks] (measured:
-#: docs/performance.md, "The soft deadline").
-DEFAULT_MAX_SNAPSHOT_AGE = 3
+#: Soft deadline: the oldest snapshot a tick may step the simulation with, by default [ticks]: 0, the
+#: snapshot of the tick's own state — the physics of the lock-step run. Measured (docs/performance.md, "The
+#: soft deadline"; why: docs/design.md, "The soft deadline"): 1 tick already lets the palm's measured CoP
+#: pass its bound during scenario #1's CoM move, 3 by 5–7 mm, 5 lifts a foot.
+DEFAULT_MAX_SNAPSHOT_AGE = 0
 #: The largest ``max_snapshot_age`` accepted [ticks] (1 s of a 1 kHz loop).
 MAX_SNAPSHOT_AGE_LIMIT = 1000
 

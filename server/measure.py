@@ -116,7 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-#: The speed line of the page's status block (``server.app.speed_line``).
+#: The status block's text (its speed line ends with the deadline) and its speed line
+#: (``server.app.speed_line``).
+STATUS_BLOCK = re.compile(r"· deadline (soft|hard)")
 SPEED_LINE = re.compile(r"slowed to \d+\.\d\d× real time: [^·\n]*|real time( \(\d+\.\d\d×\))?")
 
 
@@ -126,7 +128,7 @@ def _stand_run(page: Any, watch: StateWatch, seconds: float) -> dict[str, Any]:
     meter = LoadMeter()
     meter.start()
     t0, said = time.monotonic(), []
-    status = page.get_by_text(SPEED_LINE).first
+    status = page.get_by_text(STATUS_BLOCK).first  # the whole block (the speed line's head is bold)
     while time.monotonic() < t0 + seconds:
         time.sleep(1.0)
         found = SPEED_LINE.search(status.inner_text()) if status.count() else None
@@ -141,6 +143,8 @@ def _stand_run(page: Any, watch: StateWatch, seconds: float) -> dict[str, Any]:
         "seconds": wall,
         "com_z_start_m": float(first["com"][2]),
         "com_z_max_deviation_mm": 1e3 * float(np.max(np.abs(z - z[0]))),
+        "com_z_samples": int(z.size),
+        "sim_time_s": [float(first["t"]), float(last["t"])],
         "fell": bool(np.isfinite(kept["fell_t"]).any() or np.isfinite(last["fell_t"])),
         "fall_banner_on_page": page.get_by_text("The robot fell", exact=False).count() > 0,
         "rtf_measured": (float(last["t"]) - float(first["t"])) / wall,

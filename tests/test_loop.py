@@ -301,7 +301,8 @@ def test_commands_run_at_tick_boundaries_hook_sees_every_tick_and_rejections_are
 
 
 def test_run_async_records_like_the_lockstep_runner() -> None:
-    result = run_async(RunOptions("paper-1", duration=0.5), nonrt="thread", paced=False)
+    # the hard deadline: never waiting for the non-RT side (the default waits for each tick's own snapshot)
+    result = run_async(RunOptions("paper-1", duration=0.5), nonrt="thread", paced=False, deadline="hard")
     lockstep = run(RunOptions("paper-1", duration=0.05))
     assert set(result.recorder.arrays()) == set(lockstep.recorder.arrays())
     s = result.summary

@@ -62,7 +62,8 @@ add_library(wbc_core STATIC
   ${WBC_NATIVE}/capture.cpp
   ${WBC_NATIVE}/qp.cpp
   ${WBC_NATIVE}/step.cpp
-  ${WBC_NATIVE}/controller.cpp)
+  ${WBC_NATIVE}/controller.cpp
+  ${WBC_NATIVE}/state_encoder.cpp)
 target_include_directories(wbc_core PUBLIC ${WBC_NATIVE})
 set_target_properties(wbc_core PROPERTIES
   POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)

@@ -3,6 +3,7 @@
 // Inputs are Eigen::Ref (no copy for contiguous float64); per-tick outputs go into the caller's buffers.
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
@@ -11,6 +12,7 @@
 #include "errors.hpp"
 #include "linalg.hpp"
 #include "priority.hpp"
+#include "state_encoder.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -302,4 +304,123 @@ NB_MODULE(_native, m) {
                          nb::name("qp_rho"), nb::is_method());
   }
   // ---- end of the RT step's block
+  // ---- state encoder (state_encoder.cpp): controller/bus/state_record.py's StateEncoder, one call a sample.
+  // Arrays are taken as they are (float64 or uint8, contiguous: no conversion, no copy); the scalars and the
+  // integers as tuples, read before the GIL is released.
+  {
+    nb::class_<wbc::StatePlan>(m, "StatePlan")
+        .def(nb::init<>())
+        .def_rw("itemsize", &wbc::StatePlan::itemsize)
+        .def_rw("scalars", &wbc::StatePlan::scalars)
+        .def_rw("ints", &wbc::StatePlan::ints)
+        .def_rw("int_sizes", &wbc::StatePlan::int_sizes)
+        .def_rw("q", &wbc::StatePlan::q)
+        .def_rw("v", &wbc::StatePlan::v)
+        .def_rw("com", &wbc::StatePlan::com)
+        .def_rw("tau", &wbc::StatePlan::tau)
+        .def_rw("target", &wbc::StatePlan::target)
+        .def_rw("goal", &wbc::StatePlan::goal)
+        .def_rw("actual", &wbc::StatePlan::actual)
+        .def_rw("error", &wbc::StatePlan::error)
+        .def_rw("ref", &wbc::StatePlan::ref)
+        .def_rw("opt", &wbc::StatePlan::opt)
+        .def_rw("amendment", &wbc::StatePlan::amendment)
+        .def_rw("kp", &wbc::StatePlan::kp)
+        .def_rw("kv", &wbc::StatePlan::kv)
+        .def_rw("wrench_pred", &wbc::StatePlan::wrench_pred)
+        .def_rw("wrench_meas", &wbc::StatePlan::wrench_meas)
+        .def_rw("cop_pred", &wbc::StatePlan::cop_pred)
+        .def_rw("cop_meas", &wbc::StatePlan::cop_meas)
+        .def_rw("margin", &wbc::StatePlan::margin)
+        .def_rw("last_command_id", &wbc::StatePlan::last_command_id)
+        .def_rw("id_size", &wbc::StatePlan::id_size)
+        .def_rw("sites", &wbc::StatePlan::sites)
+        .def_rw("bodies", &wbc::StatePlan::bodies)
+        .def_rw("roots", &wbc::StatePlan::roots);
+    using F64 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+    using Bytes = nb::ndarray<std::uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+    using Rows = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+    using Out = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+    constexpr std::size_t kMaxFields = 256;  // scalars and integers handed in one sample
+    nb::class_<wbc::StateEncoder>(m, "StateEncoder")
+        .def(nb::init<const wbc::Controller&, wbc::StatePlan>(), "controller"_a, "plan"_a, nb::keep_alive<1, 2>(),
+             Release())
+        .def_prop_ro("goal_size", &wbc::StateEncoder::goal_size)
+        .def(
+            "encode",
+            [](wbc::StateEncoder& self, const F64& step, const F64& targets, const F64& q, const F64& v,
+               const F64& measured, const F64& goals, const nb::tuple& scalars, const nb::tuple& ints,
+               const nb::bytes& id, const Bytes& record) {
+              const std::size_t ns = nb::len(scalars), ni = nb::len(ints);
+              if (ns > kMaxFields || ni > kMaxFields)
+                throw wbc::Error("state sample: more than " + std::to_string(kMaxFields) + " scalars or integers");
+              double scalar[kMaxFields];
+              std::int64_t integer[kMaxFields];
+              for (std::size_t i = 0; i < ns; ++i) {
+                scalar[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(scalars.ptr(), static_cast<Py_ssize_t>(i)));
+                if (scalar[i] == -1.0 && PyErr_Occurred()) {
+                  PyErr_Clear();
+                  throw wbc::Error("state sample: scalar #" + std::to_string(i) + " is not a number");
+                }
+              }
+              for (std::size_t i = 0; i < ni; ++i) {
+                integer[i] = PyLong_AsLongLong(PyTuple_GET_ITEM(ints.ptr(), static_cast<Py_ssize_t>(i)));
+                if (integer[i] == -1 && PyErr_Occurred()) {
+                  PyErr_Clear();
+                  throw wbc::Error("state sample: integer #" + std::to_string(i) + " is not an integer");
+                }
+              }
+              wbc::StateEncoder::Sample s{};
+              s.step = step.data(), s.step_size = static_cast<Eigen::Index>(step.shape(0));
+              s.targets = targets.data(), s.targets_size = static_cast<Eigen::Index>(targets.shape(0));
+              s.q = q.data(), s.nq = static_cast<Eigen::Index>(q.shape(0));
+              s.v = v.data(), s.nv = static_cast<Eigen::Index>(v.shape(0));
+              if (measured.is_valid())
+                s.measured = measured.data(), s.measured_size = static_cast<Eigen::Index>(measured.shape(0));
+              if (goals.is_valid()) s.goals = goals.data(), s.goals_size = static_cast<Eigen::Index>(goals.shape(0));
+              s.scalars = scalar, s.scalars_size = static_cast<Eigen::Index>(ns);
+              s.ints = integer, s.ints_size = static_cast<Eigen::Index>(ni);
+              s.id = id.c_str(), s.id_size = id.size();
+              nb::gil_scoped_release release;
+              self.encode(s, record.data(), static_cast<Eigen::Index>(record.shape(0)));
+            },
+            "step"_a.noconvert(), "targets"_a.noconvert(), "q"_a.noconvert(), "v"_a.noconvert(),
+            "measured"_a.noconvert().none(), "goals"_a.noconvert().none(), "scalars"_a, "ints"_a, "id"_a,
+            "record"_a.noconvert())
+        .def(
+            "measure",
+            [](wbc::StateEncoder& self, const Rows& cfrc_ext, const Rows& subtree_com, const Rows& site_xpos,
+               const Rows& site_xmat, const Out& out) {
+              if (cfrc_ext.shape(1) != 6 || subtree_com.shape(1) != 3 || site_xpos.shape(1) != 3 ||
+                  site_xmat.shape(1) != 9 || subtree_com.shape(0) != cfrc_ext.shape(0) ||
+                  site_xmat.shape(0) != site_xpos.shape(0))
+                throw wbc::Error("MuJoCo's data: cfrc_ext (nbody, 6), subtree_com (nbody, 3), site_xpos (nsite, 3) "
+                                 "and site_xmat (nsite, 9) expected");
+              const wbc::ContactData data{cfrc_ext.data(), subtree_com.data(), site_xpos.data(), site_xmat.data(),
+                                          static_cast<Eigen::Index>(cfrc_ext.shape(0)),
+                                          static_cast<Eigen::Index>(site_xpos.shape(0))};
+              nb::gil_scoped_release release;
+              self.measure(data, out.data(), static_cast<Eigen::Index>(out.shape(0)));
+            },
+            "cfrc_ext"_a.noconvert(), "subtree_com"_a.noconvert(), "site_xpos"_a.noconvert(),
+            "site_xmat"_a.noconvert(), "out"_a.noconvert());
+    // the conversions the encoder makes, for the tests that compare them with MuJoCo's
+    m.def(
+        "mat2quat",
+        [](const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>& r) {
+          Eigen::Vector4d quat;
+          wbc::mat2quat(r.data(), quat.data());
+          return quat;
+        },
+        "rotation"_a);
+    m.def(
+        "rotate",
+        [](const Eigen::Vector4d& quat, const Eigen::Vector3d& v) {
+          Eigen::Vector3d out;
+          wbc::rotate(quat.data(), v.data(), out.data());
+          return out;
+        },
+        "quat"_a, "v"_a);
+  }
+  // ---- end state encoder
 }

@@ -299,4 +299,8 @@ int Controller::qp_n_var() const { return impl_->rt.qp().n_var(); }
 int Controller::qp_retries() const { return impl_->rt.qp().retries(); }
 double Controller::qp_cost_scale() const { return impl_->rt.qp().cost_scale(); }
 
+Controller::RtView Controller::rt_view() const {
+  return RtView{std::unique_lock<std::mutex>(impl_->rt_mutex), impl_->rt};
+}
+
 }  // namespace wbc

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -15,6 +16,8 @@
 #include "spec.hpp"
 
 namespace wbc {
+
+class RtController;  // step.hpp
 
 // The model alone, with the algorithms the Python side uses, for comparing the two models (tests).
 class Robot {
@@ -102,6 +105,13 @@ class Controller {
   int qp_n_var() const;
   int qp_retries() const;
   double qp_cost_scale() const;
+
+  // ---- the RT side for the library's own readers after a tick (state_encoder.cpp), locked while in view
+  struct RtView {
+    std::unique_lock<std::mutex> lock;
+    const RtController& rt;
+  };
+  RtView rt_view() const;
 
   struct Impl;
 

@@ -23,6 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.bus.live import LiveSettings
+from controller.bus.native_state import NativeStatePath
+from controller.errors import WbcError
 from controller.runtime.loop_options import LoopContext, TickInfo
 from controller.scenarios.assembly import Assembly
 from controller.wbc.contacts import cop
@@ -183,41 +185,83 @@ class StateLayout:
         return {"itemsize": self.dtype.itemsize, "byteorder": "little", "fields": out}
 
 
+def scalar_fields(layout: StateLayout) -> tuple[str, ...]:
+    """The record's top-level float64 scalars (``t``, ``stamp``, ``rt_ms``, …), in record order: the encoder
+    hands their values in one tuple (:meth:`StateEncoder.scalars`)."""
+    return tuple(f.name for f in layout.fields if f.dtype == "f8" and not f.shape and "." not in f.name)
+
+
+def int_fields(layout: StateLayout) -> tuple[str, ...]:
+    """The record's integer and flag fields (``tick`` … ``qp_ok``), in record order: the encoder hands their
+    values in one tuple (:meth:`StateEncoder.ints`)."""
+    return tuple(f.name for f in layout.fields if f.dtype in ("i8", "i4", "u1"))
+
+
 class StateEncoder:
     """Fills one preallocated record per sample on the RT thread.
 
+    With the native backend (``asm.controller.native``) one call to the native core's encoder
+    (``controller/native/state_encoder.cpp``, :mod:`controller.bus.native_state`) writes the whole record from
+    the tick's output buffer and the controller's RT state; Python hands it q, q̇, the scalars and integers
+    (:meth:`scalars`, :meth:`ints`), the measured wrenches when refreshed and the goals when they change. A
+    tick that the native step did not produce (a baseline method's, a blend after a method switch) and the
+    python backend take the Python path, which gives the same bytes:
+
     Every float64 field is written by one ``np.concatenate`` of the tick's arrays, in record order (see
-    :func:`state_fields`), into a float64 view of the record; the integers, flags and id follow as scalar
+    :func:`state_fields`), into a float64 view of the record; the integers, flags and id follow as slice
     stores. Rotations become quaternions with MuJoCo's ``mju_mat2Quat``, written straight into their place in
     the record after the concatenation (which copies a placeholder there); a target or goal rotation that is
     the same object as at the last sample reuses its quaternion. The CoPs go into a preallocated block
     (:func:`~controller.wbc.contacts.cop` with ``out``).
+
+    A new top-level scalar or integer field is its :class:`Field` in :func:`state_fields` (the float scalars
+    first, before ``q``; the integers grouped by width as they are) and its value in :meth:`scalars` or
+    :meth:`ints`, in record order: neither path needs more.
     """
 
-    def __init__(self, asm: Assembly, layout: StateLayout, live: LiveSettings) -> None:
+    def __init__(
+        self, asm: Assembly, layout: StateLayout, live: LiveSettings, use_native: bool | None = None
+    ) -> None:
+        """Args:
+        asm: The assembled controller whose ticks are encoded.
+        layout: Its record layout (:func:`state_fields`).
+        live: The live settings the bus changes (weights, method, counters, the last command id).
+        use_native: Encode the native step's ticks natively (default: when the controller has the native
+            backend); False: always the Python path (the reference the tests compare with).
+        """
         self.asm = asm
         self.layout = layout
         self.live = live
         self.rejected = 0  # validation rejections counted by the bus thread (an int assignment)
         self.buffer = np.zeros(layout.dtype.itemsize, dtype=np.uint8)
         self.record = self.buffer.view(layout.dtype).reshape(())
-        self._f = self.buffer[: layout.offset("tick")].view(np.float64)
-        self._i8 = self.buffer[layout.offset("tick") : layout.offset("method")].view(np.int64)
-        self._i4 = self.buffer[layout.offset("method") : layout.offset("paused")].view(np.int32)
-        self._u1 = self.buffer[layout.offset("paused") : layout.offset("last_command_id")]
+        scalars, ints = scalar_fields(layout), int_fields(layout)
+        for i, name in enumerate(scalars):  # the Python path writes them as the concatenation's first block
+            assert layout.offset(name) == 8 * i, "the float scalars must be the record's first fields"
+        widths = [layout.dtype.fields[n][0].itemsize for n in ints]  # type: ignore[index]
+        assert widths == sorted(widths, reverse=True), "integers must be grouped by width: i8, i4, u1"
+        n8, n4 = widths.count(8), widths.count(4)
+        self._int_groups = (slice(0, n8), slice(n8, n8 + n4), slice(n8 + n4, len(ints)))
+        first = layout.offset(ints[0])
+        self._f = self.buffer[:first].view(np.float64)
+        self._i8 = self.buffer[first : first + 8 * n8].view(np.int64)
+        self._i4 = self.buffer[first + 8 * n8 : first + 8 * n8 + 4 * n4].view(np.int32)
+        self._u1 = self.buffer[first + 8 * n8 + 4 * n4 : layout.offset("last_command_id")]
         self._id = layout.offset("last_command_id")
         self._stamp = layout.offset("stamp") // 8
         q0, v0 = layout.offset("q") // 8, layout.offset("v") // 8
         self._base_quat = self._f[q0 + 3 : q0 + 7]
         self._base_vel = self._f[v0 : v0 + 3]
-        self._scalars = np.zeros(7)  # t, stamp, rt_ms, nonrt_ms, lateness_ms, contact_weight, meas_t
-        self._meas_t = -math.inf  # [s] sim time of the last measured wrenches
+        self._scalars = np.zeros(len(scalars))  # the values of scalar_fields
+        self._meas_t = -math.inf  # [s] sim time of the last measured wrenches (the refresh timer)
+        self._meas_at = 0.0  # [s] ... as the record reports it (0 until the first measurement)
         self._frames = [c.frame for c in asm.contacts]
         self._first_rows = np.asarray([s.start for s in asm.controller.task_slices], dtype=np.intp)
         self._kp = np.zeros(len(asm.tasks))
         self._kv = np.zeros(len(asm.tasks))
         n = len(asm.contacts)
         self._both = np.zeros(12 * n)  # predicted then measured wrenches, for the CoPs
+        self._measured = self._both[6 * n :]  # the measured wrenches (both paths refresh them here)
         self._xy = np.zeros((2 * n, 2))  # their CoPs (x, y)
         # one slot per (value source, task, part) in record order: targets, goals, actual values
         self._rotational: list[bool] = []
@@ -237,17 +281,73 @@ class StateEncoder:
         self._placeholder = np.zeros(4)
         total = sum(fd.dtype == "f8" and int(np.prod(fd.shape)) for fd in layout.fields)
         assert total == self._f.size, "float fields must come first and be contiguous"
+        native = getattr(asm.controller, "native", None)
+        if use_native is None:
+            use_native = native is not None
+        self._native: NativeStatePath | None = None
+        if use_native:
+            if native is None:
+                raise WbcError("the native state encoder needs a controller with the native backend")
+            self._native = NativeStatePath(asm, layout, native, scalars, ints, ID_BYTES)
+
+    def scalars(self, ctx: LoopContext, info: TickInfo, stamp: float) -> tuple[float, ...]:
+        """The values of the record's top-level float scalars, in record order (:func:`scalar_fields`)."""
+        live = self.live
+        return (
+            info.state.t,  # t
+            stamp,  # stamp
+            info.output.rt_ns * 1e-6,  # rt_ms
+            info.nonrt_ms,  # nonrt_ms
+            info.lateness_ns * 1e-6,  # lateness_ms
+            live.contact_weight,  # contact_weight
+            self._meas_at,  # meas_t
+        )
+
+    def ints(self, ctx: LoopContext, info: TickInfo) -> tuple[int, ...]:
+        """The values of the record's integer and flag fields, in record order (:func:`int_fields`)."""
+        live, out = self.live, info.output
+        return (
+            info.tick,  # tick
+            ctx.late_ticks,  # late_ticks
+            live.commands_applied,  # commands_applied
+            live.refused + self.rejected,  # rejected
+            live.method_index,  # method
+            _STATUS_CODE.get(out.qp_status, -1),  # qp_status
+            out.qp_iterations,  # qp_iterations
+            info.age_ticks,  # age_ticks
+            ctx.paused,  # paused
+            self.asm.targets.motions_running(info.state.t),  # scenario_running
+            out.qp_ok,  # qp_ok
+        )
+
+    def _measurement_due(self, t: float) -> bool:
+        """Whether the measured wrenches are :data:`MEAS_PERIOD_S` old at sim time t [s] (then read them: at
+        most 100 times a second)."""
+        return bool(self._frames) and not 0.0 <= t - self._meas_t < MEAS_PERIOD_S
 
     def encode(self, ctx: LoopContext, info: TickInfo) -> bytes:
         """Fill the record from this tick and return its bytes (the sample to publish)."""
+        path = self._native
+        if path is None or not path.owns(info.output):
+            return self._encode_python(ctx, info)
+        t = info.state.t
+        if self._measurement_due(t):  # ~4 µs
+            path.measure(ctx.sim, self._measured)
+            self._meas_t = self._meas_at = t
+        path.encode(self, ctx, info, self._measured if path.measured_stale else None, self.buffer)
+        return self.buffer.tobytes()
+
+    def _encode_python(self, ctx: LoopContext, info: TickInfo) -> bytes:
+        """The Python path of :meth:`encode`."""
         asm, live, out, state = self.asm, self.live, info.output, info.state
         ctl, gen = asm.controller, asm.targets
+        if self._measurement_due(state.t):  # ~25–50 µs
+            self._measured[:] = ctx.sim.stacked_wrenches(self._frames)
+            self._meas_t = self._meas_at = state.t
+            if self._native is not None:
+                self._native.measured_stale = True  # the native path hands these over next time
         sc = self._scalars
-        sc[0] = state.t
-        sc[2] = out.rt_ns * 1e-6
-        sc[3] = info.nonrt_ms
-        sc[4] = info.lateness_ns * 1e-6
-        sc[5] = live.contact_weight
+        sc[:] = self.scalars(ctx, info, 0.0)
         parts: list[Any] = [sc, state.q, state.v, ctl.com(), out.torque]
         targets, stack = info.targets, ctl.stack
         values = [v for t in targets for v in t.values]
@@ -277,9 +377,6 @@ class StateEncoder:
         if self._frames:
             both, n6 = self._both, out.contact_wrench.size
             both[:n6] = out.contact_wrench
-            if not 0.0 <= state.t - self._meas_t < MEAS_PERIOD_S:  # ~25–50 µs: at most 100 times a second
-                both[n6:] = ctx.sim.stacked_wrenches(self._frames)
-                self._meas_t = sc[6] = state.t
             cop(both.reshape(-1, 6), out=self._xy)  # the predicted contacts, then the measured ones
             parts += [both, self._xy.ravel(), out.contact_margin]
         f = self._f
@@ -294,18 +391,10 @@ class StateEncoder:
         quat[0] = state.q[6]  # Pinocchio base quaternion x, y, z, w → MuJoCo w, x, y, z
         quat[1:] = state.q[3:6]
         mujoco.mju_rotVecQuat(self._base_vel, state.v[0:3], quat)  # base linear velocity → world axes
-        i8, i4, u1 = self._i8, self._i4, self._u1
-        i8[0] = info.tick
-        i8[1] = ctx.late_ticks
-        i8[2] = live.commands_applied
-        i8[3] = live.refused + self.rejected
-        i4[0] = live.method_index
-        i4[1] = _STATUS_CODE.get(out.qp_status, -1)
-        i4[2] = out.qp_iterations
-        i4[3] = info.age_ticks
-        u1[0] = ctx.paused
-        u1[1] = gen.motions_running(state.t)
-        u1[2] = out.qp_ok
+        ints, (g8, g4, g1) = self.ints(ctx, info), self._int_groups
+        self._i8[:] = ints[g8]
+        self._i4[:] = ints[g4]
+        self._u1[:] = ints[g1]
         ident = live.last_id[:ID_BYTES]
         buffer = self.buffer
         buffer[self._id : self._id + ID_BYTES] = 0

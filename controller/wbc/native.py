@@ -218,6 +218,9 @@ class NativeBackend:
         #: Offsets of torque, torque_raw, reference, xdd_opt, amendment, errors, contact_wrench,
         #: contact_margin and the size of a step's output buffer.
         self.step_offsets = tuple(self.core.step_offsets())
+        #: The output buffer of the last tick (``StepOutput``'s arrays are views into it), None before one:
+        #: the state encoder reads it with the RT state that tick left in the core.
+        self.output: np.ndarray | None = None
         self._adopted: tuple[object, Any] | None = None  # (a Python-made snapshot, its native handle)
 
     # ---- snapshots

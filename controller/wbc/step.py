@@ -308,6 +308,7 @@ class WholeBodyController:
         flat = native.pack(targets)
         out = np.empty(native.step_offsets[-1])
         info = native.core.step(q, v, flat, native.handle(snap), False, out)
+        native.output = out
         o = native.step_offsets
         torque = out[o[0] : o[1]]
         self._last_torque = torque

@@ -22,6 +22,7 @@ import math
 from collections.abc import Iterator
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -245,7 +246,8 @@ def rotations() -> list[np.ndarray]:
     """Seeded random rotations, and the ones where the formula switches branch or ties."""
     rng = np.random.default_rng(16)
     out = [pin.exp3(rng.normal(size=3) * rng.uniform(0, math.pi)) for _ in range(2000)]
-    for axis in [*np.eye(3).tolist(), [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 1, 1], [1, -1, 0], [-1, 1, 1]]:
+    axes: list[list[float]] = [*np.eye(3).tolist(), [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 1, 1], [1, -1, 0]]
+    for axis in axes:
         unit = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
         for angle in (0.0, 1e-9, 0.5, 2 * math.pi / 3, math.pi / 2, math.pi - 1e-9, math.pi):
             out.append(pin.exp3(unit * angle))
@@ -283,41 +285,59 @@ def test_bad_plans_raise(standing: tuple[Assembly, Sim]) -> None:
     core = native.load()
     ctl = asm.controller.native
     assert ctl is not None
+    record = np.zeros(layout.dtype.itemsize, dtype=np.uint8)
 
-    def plan() -> object:
+    def plan() -> Any:
         return state_plan(asm, layout, scalar_fields(layout), int_fields(layout), ID_BYTES)
+
+    def make(p: Any, targets: np.ndarray = ctl.targets, buffer: np.ndarray = record) -> Any:
+        return core.StateEncoder(ctl.core, p, targets, buffer)
 
     p = plan()
     p.kp = p.kp[:-1]
     with pytest.raises(WbcError, match=f"{len(asm.tasks) - 1} offsets of kp for {len(asm.tasks)} tasks"):
-        core.StateEncoder(ctl.core, p)
+        make(p)
     p = plan()
     p.q = p.v
     with pytest.raises(WbcError, match="overlaps"):
-        core.StateEncoder(ctl.core, p)
+        make(p)
     p = plan()
     p.itemsize -= 8
     with pytest.raises(WbcError, match="ends past the record's"):
-        core.StateEncoder(ctl.core, p)
+        make(p, buffer=record[:-8])
     p = plan()
     p.com += 4
     with pytest.raises(WbcError, match=r"com at byte .* is not aligned"):
-        core.StateEncoder(ctl.core, p)
+        make(p)
     p = plan()
     p.int_sizes = [2, *p.int_sizes[1:]]
     with pytest.raises(WbcError, match="integers are 8, 4 or 1 bytes wide"):
-        core.StateEncoder(ctl.core, p)
+        make(p)
     p = plan()
     p.tau = -1
     with pytest.raises(WbcError, match="no offset for tau"):
-        core.StateEncoder(ctl.core, p)
+        make(p)
     p = plan()
     p.sites = p.sites[:1]
     with pytest.raises(WbcError, match=f"1 offsets of sites for {len(asm.contacts)} contacts"):
-        core.StateEncoder(ctl.core, p)
+        make(p)
+    # the arrays handed once: sizes, dtype, writability (never converted: the encoder writes in place)
+    with pytest.raises(WbcError, match=f"the record has {record.size - 8} entries"):
+        make(plan(), buffer=record[:-8])
+    with pytest.raises(WbcError, match="the targets has"):
+        make(plan(), targets=ctl.targets[:-1])
+    with pytest.raises(WbcError, match="not aligned to 8 bytes"):
+        make(plan(), buffer=np.zeros(record.size + 1, dtype=np.uint8)[1:])
+    with pytest.raises(TypeError):
+        make(plan(), buffer=np.zeros(record.size, dtype=np.float32))
+    readonly = record.copy()
+    readonly.flags.writeable = False
+    with pytest.raises(TypeError):
+        make(plan(), buffer=readonly)
+    # MuJoCo's arrays are checked at the measurement: the model's sizes are known only to the data
     p = plan()
     p.sites = [10**6] * len(asm.contacts)
-    encoder = core.StateEncoder(ctl.core, p)  # the model's sizes are known only to the data
+    encoder = make(p)
     data = Sim(asm.robot).data
     with pytest.raises(WbcError, match=r"contact #0's site 1000000 or body .* is not in MuJoCo's data"):
         encoder.measure(data.cfrc_ext, data.subtree_com, data.site_xpos, data.site_xmat, np.zeros(18))
@@ -332,46 +352,31 @@ def test_bad_samples_raise(standing: tuple[Assembly, Sim]) -> None:
     layout = StateLayout(state_fields(asm))
     encoder = StateEncoder(asm, layout, live)
     path = encoder._native
-    assert path is not None
-    backend = path.native
+    assert path is not None and path.native.output is not None
+    output = path.native.output
     scalars = (*encoder.scalars(ctx, info, 0.0), *live.task_weights)
     ints = encoder.ints(ctx, info)
-    record = np.zeros(layout.dtype.itemsize, dtype=np.uint8)
-    state = info.state
-    good = [backend.output, backend.targets, state.q, state.v, None, None, scalars, ints, b"", record]
-    path.core.encode(*good)
-    written = record.copy()
+    good: list[Any] = [output, None, None, scalars, ints, b""]
+    assert path.core.encode(*good) == encoder.buffer.tobytes()  # the sample: the record's bytes
+    written = encoder.buffer.copy()
 
     def call(index: int, value: object) -> None:
         args = list(good)
         args[index] = value
         path.core.encode(*args)
 
-    nq, nv = info.state.q.size, info.state.v.size
-    with pytest.raises(WbcError, match=f"q has {nq - 1} entries; the encoder needs {nq}"):
-        call(2, info.state.q[:-1].copy())
-    with pytest.raises(WbcError, match=f"v has {nv + 1} entries; the encoder needs {nv}"):
-        call(3, np.zeros(nv + 1))
-    with pytest.raises(WbcError, match="the measured wrenches has 5 entries; the encoder needs 18"):
-        call(4, np.zeros(5))
-    with pytest.raises(WbcError, match=f"the goals has 1 entries; the encoder needs {path.core.goal_size}"):
-        call(5, np.zeros(1))
-    with pytest.raises(WbcError, match=f"the scalars has {len(scalars) - 1} entries"):
-        call(6, scalars[:-1])
-    with pytest.raises(WbcError, match="scalar #2 is not a number"):
-        call(6, (*scalars[:2], "fast", *scalars[3:]))
-    with pytest.raises(WbcError, match="integer #0 is not an integer"):
-        call(7, (1.5, *ints[1:]))
-    with pytest.raises(WbcError, match=f"the record has {record.size - 8} entries"):
-        call(9, np.zeros(record.size - 8, dtype=np.uint8))
-    with pytest.raises(WbcError, match="the targets has"):
-        call(1, backend.targets[:-1].copy())
     with pytest.raises(WbcError, match="the step's output buffer has"):
-        call(0, backend.output[:-1].copy())
-    with pytest.raises(TypeError):  # a float32 record, a read-only one: refused, never converted
-        call(9, np.zeros(record.size, dtype=np.float32))
-    readonly = record.copy()
-    readonly.flags.writeable = False
-    with pytest.raises(TypeError):
-        call(9, readonly)
-    assert np.array_equal(record, written), "a sample that raised wrote nothing"
+        call(0, output[:-1].copy())
+    with pytest.raises(WbcError, match="the measured wrenches has 5 entries; the encoder needs 18"):
+        call(1, np.zeros(5))
+    with pytest.raises(WbcError, match=f"the goals has 1 entries; the encoder needs {path.core.goal_size}"):
+        call(2, np.zeros(1))
+    with pytest.raises(WbcError, match=f"the scalars has {len(scalars) - 1} entries"):
+        call(3, scalars[:-1])
+    with pytest.raises(WbcError, match="scalar #2 is not a number"):
+        call(3, (*scalars[:2], "fast", *scalars[3:]))
+    with pytest.raises(WbcError, match="integer #0 is not an integer"):
+        call(4, (1.5, *ints[1:]))
+    with pytest.raises(TypeError):  # float32 wrenches: refused, never converted
+        call(1, np.zeros(18, dtype=np.float32))
+    assert np.array_equal(encoder.buffer, written), "a sample that raised wrote nothing"

@@ -3,17 +3,15 @@
 :class:`~controller.bus.state_record.StateEncoder` takes this path for the ticks of the native step: the plan
 (:func:`state_plan`, the byte offset of every field of :class:`~controller.bus.state_record.StateLayout`) is
 made once, and each sample is one call that writes the whole record into the encoder's buffer from the step's
-output buffer, the controller's RT state (CoM, measured task values, gains) and the packed targets, plus what
-Python hands in: q, q̇, the float scalars (and the task weights), the integers, the last command id, and,
-only when they change, the goals; the measured wrenches it reads from MuJoCo's data when they are due
-(:meth:`NativeStatePath.measure`).
+output buffer, the controller's RT state (q and q̇ of the tick, CoM, task values, gains) and the packed
+targets, plus what Python hands in: the float scalars (and the task weights), the integers, the last command
+id, and, only when they change, the goals; the measured wrenches it reads from MuJoCo's data when they are
+due (:meth:`NativeStatePath.measure`).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
-from operator import is_not
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -80,11 +78,21 @@ class NativeStatePath:
         scalars: tuple[str, ...],
         ints: tuple[str, ...],
         id_bytes: int,
+        record: NDArray[np.uint8],
     ) -> None:
+        """Args:
+        asm: The assembly whose ticks are encoded.
+        layout: Its record layout.
+        native: Its controller's native backend (the step's buffer, the packed targets, the RT state).
+        scalars: The float scalar fields handed each sample (then the task weights), in order.
+        ints: The integer fields handed each sample, in order.
+        id_bytes: Bytes of the last command id.
+        record: The record's buffer (``layout.dtype.itemsize`` bytes), written in place.
+        """
         self.native = native
-        self.core = load().StateEncoder(native.core, state_plan(asm, layout, scalars, ints, id_bytes))
+        plan = state_plan(asm, layout, scalars, ints, id_bytes)
+        self.core = load().StateEncoder(native.core, plan, native.targets, record)
         self._targets = asm.targets
-        self._tasks = range(len(asm.tasks))
         #: The measured wrenches the native side holds are older than the encoder's (none yet, or the Python
         #: path refreshed them): the encoder hands them over with the next sample.
         self.measured_stale = True
@@ -101,11 +109,12 @@ class NativeStatePath:
                 at += size
             self._goal_slots.append(slots)
         assert at == self._goals.size, "the goal slots must fill the native encoder's goal vector"
-        self._packed: Sequence[object] = [None] * len(asm.tasks)  # the goal tuples the slots hold
+        self._goal_version = -1  # the target generator's goal_version when the goals were packed
 
     def owns(self, out: StepOutput) -> bool:
         """Whether ``out`` is the native step's last output (its buffer and the RT state are this tick's)."""
-        return out.torque.base is self.native.output and self.native.output is not None
+        output = self.native.output
+        return output is not None and out.torque.base is output
 
     def measure(self, sim: Sim, out: Array) -> None:
         """Read the measured contact wrenches from MuJoCo's data (``Sim.stacked_wrenches``'s numbers, ~4 µs
@@ -116,29 +125,34 @@ class NativeStatePath:
         self.measured_stale = False
 
     def encode(
-        self, encoder: StateEncoder, ctx: LoopContext, info: TickInfo, measured: Array | None, record: Any
-    ) -> None:
-        """Write the record of ``info`` into ``record`` (the encoder's buffer) in one native call;
-        ``measured``: measured wrenches read by Python (else None: the ones measured or handed last)."""
-        goals = list(map(self._targets.goal, self._tasks))
-        packed = None
-        if any(map(is_not, goals, self._packed)):  # a new goal (a command, a glide's end): pack them
-            for slots, goal in zip(self._goal_slots, goals, strict=True):
-                for slot, value in zip(slots, goal, strict=True):
-                    slot[...] = value
-            self._packed = goals
-            packed = self._goals
-        state = info.state
+        self, encoder: StateEncoder, ctx: LoopContext, info: TickInfo, measured: Array | None
+    ) -> bytes:
+        """Write the record of ``info`` (the native step's last tick) in one native call and return its
+        bytes; ``measured``: measured wrenches read by Python (else None: the ones measured or handed last).
+
+        The goals are packed only when the target generator's ``goal_version`` moved, the targets only if
+        they are not the sequence the step packed.
+        """
+        goals = None
+        if self._targets.goal_version != self._goal_version:
+            self._pack_goals()
+            goals = self._goals
+        if info.targets is not self.native.packed_targets:
+            self.native.pack(info.targets)
         self.measured_stale = False
-        self.core.encode(
+        return self.core.encode(
             self.native.output,
-            self.native.pack(info.targets),
-            state.q,
-            state.v,
             measured,
-            packed,
+            goals,
             (*encoder.scalars(ctx, info, time.time()), *encoder.live.task_weights),
             encoder.ints(ctx, info),
             encoder.live.last_id,
-            record,
         )
+
+    def _pack_goals(self) -> None:
+        """Every task's goal into the goal vector (as a target's value slots)."""
+        gen = self._targets
+        self._goal_version = gen.goal_version
+        for i, slots in enumerate(self._goal_slots):
+            for slot, value in zip(slots, gen.goal(i), strict=True):
+                slot[...] = value

@@ -202,8 +202,9 @@ class StateEncoder:
 
     With the native backend (``asm.controller.native``) one call to the native core's encoder
     (``controller/native/state_encoder.cpp``, :mod:`controller.bus.native_state`) writes the whole record from
-    the tick's output buffer and the controller's RT state; Python hands it q, q̇, the scalars and integers
-    (:meth:`scalars`, :meth:`ints`), the measured wrenches when refreshed and the goals when they change. A
+    the tick's output buffer, the packed targets and the controller's RT state (q, q̇, CoM, task values,
+    gains); Python hands it the scalars and integers (:meth:`scalars`, :meth:`ints`) and the goals when they
+    change, and has it read the measured wrenches from MuJoCo's data when they are due. A
     tick that the native step did not produce (a baseline method's, a blend after a method switch) and the
     python backend take the Python path, which gives the same bytes:
 
@@ -288,7 +289,7 @@ class StateEncoder:
         if use_native:
             if native is None:
                 raise WbcError("the native state encoder needs a controller with the native backend")
-            self._native = NativeStatePath(asm, layout, native, scalars, ints, ID_BYTES)
+            self._native = NativeStatePath(asm, layout, native, scalars, ints, ID_BYTES, self.buffer)
 
     def scalars(self, ctx: LoopContext, info: TickInfo, stamp: float) -> tuple[float, ...]:
         """The values of the record's top-level float scalars, in record order (:func:`scalar_fields`)."""
@@ -328,14 +329,16 @@ class StateEncoder:
     def encode(self, ctx: LoopContext, info: TickInfo) -> bytes:
         """Fill the record from this tick and return its bytes (the sample to publish)."""
         path = self._native
-        if path is None or not path.owns(info.output):
+        # NativeStatePath.owns and _measurement_due inline: a call costs ~1 µs on the RT thread's cold caches
+        output = None if path is None else path.native.output
+        if output is None or info.output.torque.base is not output:
             return self._encode_python(ctx, info)
+        assert path is not None
         t = info.state.t
-        if self._measurement_due(t):  # ~4 µs
+        if self._frames and not 0.0 <= t - self._meas_t < MEAS_PERIOD_S:  # ~4 µs, at most 100 times a second
             path.measure(ctx.sim, self._measured)
             self._meas_t = self._meas_at = t
-        path.encode(self, ctx, info, self._measured if path.measured_stale else None, self.buffer)
-        return self.buffer.tobytes()
+        return path.encode(self, ctx, info, self._measured if path.measured_stale else None)
 
     def _encode_python(self, ctx: LoopContext, info: TickInfo) -> bytes:
         """The Python path of :meth:`encode`."""

@@ -305,8 +305,9 @@ NB_MODULE(_native, m) {
   }
   // ---- end of the RT step's block
   // ---- state encoder (state_encoder.cpp): controller/bus/state_record.py's StateEncoder, one call a sample.
-  // Arrays are taken as they are (float64 or uint8, contiguous: no conversion, no copy); the scalars and the
-  // integers as tuples, read before the GIL is released.
+  // Arrays are taken as they are (float64 or uint8, contiguous: no conversion, no copy), the targets and the
+  // record once (kept alive with the encoder); the scalars and the integers as tuples, read before the GIL
+  // is released; encode returns the record's bytes (the sample).
   {
     nb::class_<wbc::StatePlan>(m, "StatePlan")
         .def(nb::init<>())
@@ -343,14 +344,21 @@ NB_MODULE(_native, m) {
     using Out = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
     constexpr std::size_t kMaxFields = 256;  // scalars and integers handed in one sample
     nb::class_<wbc::StateEncoder>(m, "StateEncoder")
-        .def(nb::init<const wbc::Controller&, wbc::StatePlan>(), "controller"_a, "plan"_a, nb::keep_alive<1, 2>(),
-             Release())
+        .def(
+            "__init__",
+            [](wbc::StateEncoder* self, const wbc::Controller& controller, wbc::StatePlan plan, const F64& targets,
+               const Bytes& record) {
+              new (self) wbc::StateEncoder(controller, std::move(plan), targets.data(),
+                                           static_cast<Eigen::Index>(targets.shape(0)), record.data(),
+                                           static_cast<Eigen::Index>(record.shape(0)));
+            },
+            "controller"_a, "plan"_a, "targets"_a.noconvert(), "record"_a.noconvert(), nb::keep_alive<1, 2>(),
+            nb::keep_alive<1, 4>(), nb::keep_alive<1, 5>(), Release())
         .def_prop_ro("goal_size", &wbc::StateEncoder::goal_size)
         .def(
             "encode",
-            [](wbc::StateEncoder& self, const F64& step, const F64& targets, const F64& q, const F64& v,
-               const F64& measured, const F64& goals, const nb::tuple& scalars, const nb::tuple& ints,
-               const nb::bytes& id, const Bytes& record) {
+            [](wbc::StateEncoder& self, const F64& step, const F64& measured, const F64& goals,
+               const nb::tuple& scalars, const nb::tuple& ints, const nb::bytes& id) {
               const std::size_t ns = nb::len(scalars), ni = nb::len(ints);
               if (ns > kMaxFields || ni > kMaxFields)
                 throw wbc::Error("state sample: more than " + std::to_string(kMaxFields) + " scalars or integers");
@@ -372,21 +380,21 @@ NB_MODULE(_native, m) {
               }
               wbc::StateEncoder::Sample s{};
               s.step = step.data(), s.step_size = static_cast<Eigen::Index>(step.shape(0));
-              s.targets = targets.data(), s.targets_size = static_cast<Eigen::Index>(targets.shape(0));
-              s.q = q.data(), s.nq = static_cast<Eigen::Index>(q.shape(0));
-              s.v = v.data(), s.nv = static_cast<Eigen::Index>(v.shape(0));
               if (measured.is_valid())
                 s.measured = measured.data(), s.measured_size = static_cast<Eigen::Index>(measured.shape(0));
               if (goals.is_valid()) s.goals = goals.data(), s.goals_size = static_cast<Eigen::Index>(goals.shape(0));
               s.scalars = scalar, s.scalars_size = static_cast<Eigen::Index>(ns);
               s.ints = integer, s.ints_size = static_cast<Eigen::Index>(ni);
               s.id = id.c_str(), s.id_size = id.size();
-              nb::gil_scoped_release release;
-              self.encode(s, record.data(), static_cast<Eigen::Index>(record.shape(0)));
+              {
+                nb::gil_scoped_release release;
+                self.encode(s);
+              }
+              return nb::bytes(reinterpret_cast<const char*>(self.record()),
+                               static_cast<std::size_t>(self.plan().itemsize));  // the sample
             },
-            "step"_a.noconvert(), "targets"_a.noconvert(), "q"_a.noconvert(), "v"_a.noconvert(),
-            "measured"_a.noconvert().none(), "goals"_a.noconvert().none(), "scalars"_a, "ints"_a, "id"_a,
-            "record"_a.noconvert())
+            "step"_a.noconvert(), "measured"_a.noconvert().none(), "goals"_a.noconvert().none(), "scalars"_a,
+            "ints"_a, "id"_a)
         .def(
             "measure",
             [](wbc::StateEncoder& self, const Rows& cfrc_ext, const Rows& subtree_com, const Rows& site_xpos,

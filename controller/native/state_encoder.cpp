@@ -113,14 +113,15 @@ void put(std::uint8_t* record, int offset, double x) { std::memcpy(record + offs
 double* at(std::uint8_t* record, int offset) { return reinterpret_cast<double*>(record + offset); }
 
 std::string size_error(const char* what, Eigen::Index got, Eigen::Index want) {
-  return std::string("state sample: ") + what + " has " + std::to_string(got) + " entries; the encoder needs " +
+  return std::string("state encoder: ") + what + " has " + std::to_string(got) + " entries; the encoder needs " +
          std::to_string(want);
 }
 
 }  // namespace
 
-StateEncoder::StateEncoder(const Controller& controller, StatePlan plan)
-    : controller_(controller), plan_(std::move(plan)) {
+StateEncoder::StateEncoder(const Controller& controller, StatePlan plan, const double* targets,
+                           Eigen::Index targets_size, std::uint8_t* record, Eigen::Index record_size)
+    : controller_(controller), plan_(std::move(plan)), targets_(targets), record_(record) {
   const auto view = controller_.rt_view();
   const RtController& rt = view.rt;
   const std::vector<Task>& tasks = rt.stack().tasks();
@@ -131,7 +132,11 @@ StateEncoder::StateEncoder(const Controller& controller, StatePlan plan)
   k_ = nv_ - 6;
   contacts_ = (layout.contact_margin - layout.contact_wrench) / 6;
   step_size_ = layout.size;
-  target_size_ = rt.stack().target_layout().size;
+  const int target_size = rt.stack().target_layout().size;
+  if (targets_size != target_size) throw Error(size_error("the targets", targets_size, target_size));
+  if (record_size != plan_.itemsize) throw Error(size_error("the record", record_size, plan_.itemsize));
+  if (reinterpret_cast<std::uintptr_t>(record) % alignof(double) != 0)
+    throw Error("state encoder: the record's buffer is not aligned to 8 bytes");
   const auto nc = static_cast<std::size_t>(contacts_);
 
   // every field: (offset, bytes, alignment, name)
@@ -252,14 +257,8 @@ void StateEncoder::measure(const ContactData& d, double* out, Eigen::Index out_s
   std::copy(measured_.data(), measured_.data() + measured_.size(), out);
 }
 
-void StateEncoder::check(const Sample& s, const std::uint8_t* record, Eigen::Index record_size) const {
-  if (record_size != plan_.itemsize) throw Error(size_error("the record", record_size, plan_.itemsize));
-  if (reinterpret_cast<std::uintptr_t>(record) % alignof(double) != 0)
-    throw Error("state sample: the record's buffer is not aligned to 8 bytes");
+void StateEncoder::check(const Sample& s) const {
   if (s.step_size != step_size_) throw Error(size_error("the step's output buffer", s.step_size, step_size_));
-  if (s.targets_size != target_size_) throw Error(size_error("the targets", s.targets_size, target_size_));
-  if (s.nq != nq_) throw Error(size_error("q", s.nq, nq_));
-  if (s.nv != nv_) throw Error(size_error("v", s.nv, nv_));
   if (s.measured != nullptr && s.measured_size != 6 * contacts_)
     throw Error(size_error("the measured wrenches", s.measured_size, 6 * contacts_));
   if (s.goals != nullptr && s.goals_size != goal_size_) throw Error(size_error("the goals", s.goals_size, goal_size_));
@@ -269,8 +268,8 @@ void StateEncoder::check(const Sample& s, const std::uint8_t* record, Eigen::Ind
     throw Error(size_error("the integers", s.ints_size, static_cast<Eigen::Index>(plan_.ints.size())));
 }
 
-void StateEncoder::encode(const Sample& s, std::uint8_t* record, Eigen::Index record_size) {
-  check(s, record, record_size);
+void StateEncoder::encode(const Sample& s) {
+  check(s);
   std::lock_guard<std::mutex> lock(mutex_);
   const auto view = controller_.rt_view();
   const RtController& rt = view.rt;
@@ -278,6 +277,7 @@ void StateEncoder::encode(const Sample& s, std::uint8_t* record, Eigen::Index re
   const std::vector<Task>& tasks = stack.tasks();
   const StepLayout& layout = rt.layout();
   const StatePlan& p = plan_;
+  std::uint8_t* record = record_;
 
   // Python's scalars and integers, the id (NUL-padded)
   for (std::size_t i = 0; i < p.scalars.size(); ++i) put(record, p.scalars[i], s.scalars[i]);
@@ -299,15 +299,17 @@ void StateEncoder::encode(const Sample& s, std::uint8_t* record, Eigen::Index re
 
   // q, v as MuJoCo's qpos, qvel: Pinocchio's base quaternion (x, y, z, w) → (w, x, y, z), the base linear
   // velocity from base to world axes
+  const double* q_pin = rt.kinematics().q().data();
+  const double* v_pin = rt.kinematics().v().data();
   double* q = at(record, p.q);
-  std::copy(s.q, s.q + nq_, q);
-  q[3] = s.q[6];
-  q[4] = s.q[3];
-  q[5] = s.q[4];
-  q[6] = s.q[5];
+  std::copy(q_pin, q_pin + nq_, q);
+  q[3] = q_pin[6];
+  q[4] = q_pin[3];
+  q[5] = q_pin[4];
+  q[6] = q_pin[5];
   double* v = at(record, p.v);
-  std::copy(s.v + 3, s.v + nv_, v + 3);
-  rotate(q + 3, s.v, v);
+  std::copy(v_pin + 3, v_pin + nv_, v + 3);
+  rotate(q + 3, v_pin, v);
 
   put(record, p.com, rt.kinematics().com().data(), 3);
   const double* step = s.step;
@@ -330,7 +332,7 @@ void StateEncoder::encode(const Sample& s, std::uint8_t* record, Eigen::Index re
   for (std::size_t i = 0; i < tasks.size(); ++i) {
     const Task& task = tasks[i];
     const int width = record_width(task);
-    part_values(task, s.targets + targets.values[i], at(record, p.target[i]));
+    part_values(task, targets_ + targets.values[i], at(record, p.target[i]));
     put(record, p.goal[i], goal, width);
     part_values(task, actual, at(record, p.actual[i]));
     goal += width;

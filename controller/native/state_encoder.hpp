@@ -2,17 +2,19 @@
 //
 // The record's layout is PROTOCOL.md's, described by state_record.py's StateLayout; Python derives a StatePlan
 // from it once (the byte offset of every field) and the encoder writes straight into the record's bytes:
-//   - from the RT side of the controller after its tick: the CoM, every task's measured value, kp and kv;
+//   - from the RT side of the controller after its tick: q and q̇ the tick ran at (Pinocchio's order: the
+//     record holds MuJoCo's, base quaternion w, x, y, z and base linear velocity in world axes), the CoM,
+//     every task's measured value, kp and kv;
 //   - from the tick's output buffer (step.hpp's StepLayout): Γ, the errors, ẍ*, ẍ^opt, the amendments, the
 //     predicted contact wrenches and the margins of eq. 15; the CoPs of the predicted wrenches;
-//   - from the packed targets (tasks.hpp's TargetLayout): every task's x_d;
+//   - from the packed targets (tasks.hpp's TargetLayout, the array the step read): every task's x_d;
 //   - from MuJoCo's data, when Python says the measured wrenches are due (measure): the contact wrenches as
 //     robot/sim.py's Sim.stacked_wrenches gives them, and their CoPs, kept until the next measurement;
-//   - from Python, as it comes: q and q̇ (Pinocchio's order: the record holds MuJoCo's, base quaternion w, x,
-//     y, z and base linear velocity in world axes), the float scalars and the integer fields in the plan's
-//     order, the last command's id, and, only when they change, the goals (kept here until the next change)
-//     and measured wrenches Python read itself.
-// Rotations become unit quaternions (w, x, y, z) as MuJoCo's mju_mat2Quat makes them.
+//   - from Python, each sample: the float scalars and the integer fields in the plan's order, the last
+//     command's id, and, only when they change, the goals (kept here until the next change) and measured
+//     wrenches Python read itself.
+// Rotations become unit quaternions (w, x, y, z) as MuJoCo's mju_mat2Quat makes them. The record and the
+// targets are the caller's arrays, handed once (the binding keeps them alive while the encoder lives).
 #pragma once
 
 #include <Eigen/Core>
@@ -63,21 +65,20 @@ void cop(const double* wrench, double* xy);
 
 class StateEncoder {
  public:
+  // Encoding into record (itemsize bytes, 8-byte aligned) from the flat targets (the controller's TargetLayout).
   // Raises wbc::Error for a plan that does not fit the controller's tasks and contacts, a field outside the
-  // record or overlapping another, or a misaligned one.
-  StateEncoder(const Controller& controller, StatePlan plan);
+  // record or overlapping another, a misaligned one, or arrays of other sizes.
+  StateEncoder(const Controller& controller, StatePlan plan, const double* targets, Eigen::Index targets_size,
+               std::uint8_t* record, Eigen::Index record_size);
 
   const StatePlan& plan() const { return plan_; }
   int goal_size() const { return goal_size_; }  // entries of the goals' value slots (as in a target)
+  const std::uint8_t* record() const { return record_; }
 
   struct Sample {
     const double* step;  // the tick's output buffer (StepLayout)
     Eigen::Index step_size;
-    const double* targets;  // TargetLayout
-    Eigen::Index targets_size;
-    const double *q, *v;
-    Eigen::Index nq, nv;
-    const double* measured = nullptr;  // 6 per contact, or null: as handed last
+    const double* measured = nullptr;  // 6 per contact, or null: as measured or handed last
     Eigen::Index measured_size = 0;
     const double* goals = nullptr;  // goal_size() entries, or null: as handed last
     Eigen::Index goals_size = 0;
@@ -88,9 +89,9 @@ class StateEncoder {
     const char* id;  // the last command's id (truncated to id_size)
     std::size_t id_size;
   };
-  // Write one record into record (plan().itemsize bytes). Raises wbc::Error for a sample whose sizes do not
-  // fit; nothing is written then.
-  void encode(const Sample& sample, std::uint8_t* record, Eigen::Index record_size);
+  // Write the record of the controller's last tick. Raises wbc::Error for a sample whose sizes do not fit;
+  // nothing is written then.
+  void encode(const Sample& sample);
   // The measured wrenches (6 per contact) the robot applies on the environment at each contact site, in the
   // site's frame, moments about its origin (Sim.stacked_wrenches), from MuJoCo's data: kept for the next
   // records and written into out (6 per contact). Raises wbc::Error for a site or body outside the arrays.
@@ -99,13 +100,15 @@ class StateEncoder {
  private:
   const Controller& controller_;
   StatePlan plan_;
-  int nq_ = 0, nv_ = 0, k_ = 0, contacts_ = 0, step_size_ = 0, target_size_ = 0, goal_size_ = 0;
+  const double* targets_;
+  std::uint8_t* record_;
+  int nq_ = 0, nv_ = 0, k_ = 0, contacts_ = 0, step_size_ = 0, goal_size_ = 0;
   Eigen::VectorXd goal_values_;  // the goals as the record holds them (rotations as quaternions)
   Eigen::VectorXd measured_;     // the measured wrenches handed last (6 per contact) and their CoPs (2 each)
   Eigen::VectorXd measured_cop_;
   std::mutex mutex_;
 
-  void check(const Sample& s, const std::uint8_t* record, Eigen::Index record_size) const;
+  void check(const Sample& s) const;
 };
 
 }  // namespace wbc

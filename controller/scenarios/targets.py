@@ -14,6 +14,7 @@ left (a ramp's +A) into the next run.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -42,12 +43,17 @@ class TargetGenerator:
         self._origin = 0.0  # [s] time the current run of the motions started
         self._carried: dict[str, Array] = {}  # offsets left by earlier runs (task → (dim,))
         self._moving = {m.task for m in self.motions}
+        #: Counts the changes of any task's :meth:`goal` (a hold, a new goal, a glide's end): readers that
+        #: keep the goals (the state encoder) compare it instead of every goal.
+        self.goal_version = 0
+        self._active_end: tuple[object, float] = ((), -math.inf)  # (a run's motions, when the last one ends)
 
     def hold(self, targets: Sequence[TaskTarget]) -> None:
         """Hold every task at these targets (its measured values, at start and after a reset)."""
         self.base = list(targets)
         self._glides.clear()
         self._rest.clear()
+        self.goal_version += 1
 
     # ---- commanded goals ---------------------------------------------------------------------------
     def goal(self, index: int) -> tuple[Array, ...]:
@@ -71,6 +77,7 @@ class TargetGenerator:
         full = [kept[i] if g is None else np.asarray(g, dtype=float) for i, g in enumerate(goal)]
         glide = start_glide(task, self._base_at(index, t), full, t)
         self._glides[index] = glide
+        self.goal_version += 1
         return glide.duration_s
 
     def _base_at(self, index: int, t: float) -> TaskTarget:
@@ -80,13 +87,19 @@ class TargetGenerator:
         if glide.done(t):
             self.base[index] = glide.final(self.base[index].force)
             del self._glides[index]
+            self.goal_version += 1
             return self.base[index]
         return glide.at(self.tasks[index], t, self.base[index].force)
 
     # ---- scripted motions --------------------------------------------------------------------------
     def motions_running(self, t: float) -> bool:
         """True while a motion of the current run has not yet ended at time t [s]."""
-        return any(t - self._origin < m.start + m.duration for m in self._active)
+        if self._active is not self._active_end[0]:  # a new run: its end, once (this runs every sample)
+            self._active_end = (
+                self._active,
+                max((m.start + m.duration for m in self._active), default=-math.inf),
+            )
+        return t - self._origin < self._active_end[1]
 
     def start_motions(self, t: float) -> None:
         """Run the scenario's motions again, timed from t [s] (continuous: see the module docstring).

@@ -215,6 +215,8 @@ class NativeBackend:
             _TargetSlots(self.targets, task, offsets[4 * i : 4 * i + 4]) for i, task in enumerate(self.tasks)
         ]
         self._packed: list[object | None] = [None] * len(self.tasks)  # the TaskTarget each task's slots hold
+        #: The sequence of targets packed last (the state encoder reuses the flat vector for the same list).
+        self.packed_targets: object | None = None
         #: Offsets of torque, torque_raw, reference, xdd_opt, amendment, errors, contact_wrench,
         #: contact_margin and the size of a step's output buffer.
         self.step_offsets = tuple(self.core.step_offsets())
@@ -300,6 +302,7 @@ class NativeBackend:
                 packed[i] = None
                 self._slots[i].fill(target)
                 packed[i] = target
+        self.packed_targets = targets
         return self.targets
 
 

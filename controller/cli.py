@@ -174,6 +174,14 @@ def _client_parsers(sub: argparse._SubParsersAction) -> None:
     bb.add_argument("--windows", type=int, default=12, help="number of windows (off, on, off, …)")
     bb.add_argument("--listen", help="endpoint (default: a free loopback port)")
     bb.add_argument("--publisher", choices=["rt", "thread"], default="rt", help="who publishes (default: rt)")
+    bb.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
+    eb = sub.add_parser(
+        "encode-bench",
+        help="the state encoder's time per sample, native and Python side by side: encode_bench.json",
+    )
+    eb.add_argument("--out", type=Path, required=True, help="output directory")
+    eb.add_argument("--scenario", default="paper-1", help="scenario name or file (default: paper-1)")
+    eb.add_argument("--ticks", type=int, default=4000, help="lock-step ticks to encode (default: 4000)")
     e = sub.add_parser("echo", help="print the controller's state at a readable rate")
     e.add_argument(
         "--fields", default="", help="comma-separated field names or parts of names (e.g. com,cop)"
@@ -250,6 +258,7 @@ def _bus_bench(args: argparse.Namespace) -> int:
         args.windows,
         lambda m: print(f"bus-bench: {m}", flush=True),
         args.publisher,
+        args.backend,
     )
     off, on = result["publishing_off"]["late_fraction"], result["publishing_on"]["late_fraction"]
     cost, foreign = result["encode_and_publish_us_mean"], result["machine"]["foreign_cores"]
@@ -258,6 +267,20 @@ def _bus_bench(args: argparse.Namespace) -> int:
         f"{result['rate_hz']:.0f} Hz ({cost:.0f} µs per sample, {result['samples_received']} of "
         f"{result['samples_published']} received); other processes used {foreign:.2f} cores; "
         f"wrote {args.out}/bus_bench.json"
+    )
+    return 0
+
+
+def _encode_bench(args: argparse.Namespace) -> int:
+    from controller.bench.encode_bench import run_encode_bench
+
+    result = run_encode_bench(args.out, args.scenario, args.ticks)
+    native, python = result["native"], result["python"]
+    print(
+        f"state encoder per sample, {result['ticks']} ticks of {result['scenario']}: native p50 "
+        f"{native['p50_us']:.1f} µs (mean {native['mean_us']:.1f}), python p50 {python['p50_us']:.1f} µs "
+        f"(mean {python['mean_us']:.1f}); other processes used {result['machine']['foreign_cores']:.2f} "
+        f"cores; wrote {args.out}/encode_bench.json"
     )
     return 0
 
@@ -399,6 +422,8 @@ def main(argv: list[str] | None = None) -> int:
             return _probe(args)
         if args.command == "bus-bench":
             return _bus_bench(args)
+        if args.command == "encode-bench":
+            return _encode_bench(args)
         if args.command == "server":
             from server.cli_studio import run_server
 

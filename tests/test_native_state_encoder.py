@@ -11,13 +11,14 @@
   turns, ties between diagonal entries, a zero trace) and the base velocity in world axes
   ``mju_rotVecQuat``'s;
 - a python-backend assembly keeps the Python path; bad plans and bad samples raise WbcError naming the
-  problem.
+  problem; ``encode-bench`` times both encoders on the same ticks.
 
 paper-1, -2 and -3 all have contacts: no scenario without any exists to run.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterator
 from fractions import Fraction
@@ -30,6 +31,7 @@ import pinocchio as pin
 import pytest
 
 from controller.baselines.methods import SWITCH_BLEND_TICKS
+from controller.bench.encode_bench import run_encode_bench
 from controller.bus.live import LiveSettings
 from controller.bus.native_state import state_plan
 from controller.bus.state_record import (
@@ -380,3 +382,14 @@ def test_bad_samples_raise(standing: tuple[Assembly, Sim]) -> None:
     with pytest.raises(TypeError):  # float32 wrenches: refused, never converted
         call(1, np.zeros(18, dtype=np.float32))
     assert np.array_equal(encoder.buffer, written), "a sample that raised wrote nothing"
+
+
+def test_encode_bench_times_both_encoders(tmp_path: Path) -> None:
+    """``wbc-studio encode-bench``'s JSON: both encoders' figures from the same ticks (a short run)."""
+    result = run_encode_bench(tmp_path, ticks=40)
+    written = json.loads((tmp_path / "encode_bench.json").read_text())
+    assert written == result and written["ticks"] == 40
+    for name in ("native", "python"):
+        assert set(written[name]) == {"p50_us", "mean_us", "p99_us"}
+        assert 0.0 < written[name]["p50_us"] <= written[name]["p99_us"]
+    assert written["python_vs_native_p50"] == written["python"]["p50_us"] / written["native"]["p50_us"]

@@ -51,10 +51,14 @@ def run_bus_bench(
     windows: int = 12,
     progress: Callable[[str], None] | None = None,
     publisher: str = "rt",
+    backend: str | None = None,
 ) -> dict[str, Any]:
-    """Run the A/B measurement and write ``DIR/bus_bench.json``; return its object."""
+    """Run the A/B measurement and write ``DIR/bus_bench.json``; return its object (``backend``: the
+    controller's, None: the scenario's)."""
     say = progress or (lambda _: None)
-    settings = ControllerSettings(state_rate_hz=rate_hz, listen=endpoint, publisher=publisher)
+    settings = ControllerSettings(
+        state_rate_hz=rate_hz, listen=endpoint, publisher=publisher, backend=backend
+    )
     duration = windows * window_s
     node = ControllerNode(settings, replace(LoopOptions(), ring_ticks=round(duration * 1000) + 10_000))
     meter = LoadMeter()
@@ -114,6 +118,7 @@ def run_bus_bench(
     result: dict[str, Any] = {
         "rate_hz": node.state_rate_hz,
         "publisher": publisher,
+        "backend": "python" if getattr(node.loop.assembly.controller, "native", None) is None else "native",
         "window_s": window_s,
         "windows": per_window,
     }

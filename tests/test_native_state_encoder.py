@@ -342,9 +342,13 @@ def test_bad_plans_raise(standing: tuple[Assembly, Sim]) -> None:
     encoder = make(p)
     data = Sim(asm.robot).data
     with pytest.raises(WbcError, match=r"contact #0's site 1000000 or body .* is not in MuJoCo's data"):
-        encoder.measure(data.cfrc_ext, data.subtree_com, data.site_xpos, data.site_xmat, np.zeros(18))
+        encoder.bind(data.cfrc_ext, data.subtree_com, data.site_xpos, data.site_xmat, np.zeros(18))
     with pytest.raises(WbcError, match="site_xmat \\(nsite, 9\\) expected"):
-        encoder.measure(data.cfrc_ext, data.subtree_com, data.site_xpos, data.site_xpos, np.zeros(18))
+        encoder.bind(data.cfrc_ext, data.subtree_com, data.site_xpos, data.site_xpos, np.zeros(18))
+    with pytest.raises(WbcError, match="the measured wrenches' output has 17 entries; the encoder needs 18"):
+        make(plan()).bind(data.cfrc_ext, data.subtree_com, data.site_xpos, data.site_xmat, np.zeros(17))
+    with pytest.raises(WbcError, match="no MuJoCo data bound to measure from"):
+        encoder.measure()
 
 
 def test_bad_samples_raise(standing: tuple[Assembly, Sim]) -> None:

@@ -110,6 +110,7 @@ class NativeStatePath:
             self._goal_slots.append(slots)
         assert at == self._goals.size, "the goal slots must fill the native encoder's goal vector"
         self._goal_version = -1  # the target generator's goal_version when the goals were packed
+        self._bound: tuple[object, object] = (None, None)  # the MuJoCo data the measurements read, their out
 
     def owns(self, out: StepOutput) -> bool:
         """Whether ``out`` is the native step's last output (its buffer and the RT state are this tick's)."""
@@ -117,11 +118,15 @@ class NativeStatePath:
         return output is not None and out.torque.base is output
 
     def measure(self, sim: Sim, out: Array) -> None:
-        """Read the measured contact wrenches from MuJoCo's data (``Sim.stacked_wrenches``'s numbers, ~4 µs
-        where that takes ~30): kept for the next records and written into ``out`` (6 per contact)."""
+        """Read the measured contact wrenches from MuJoCo's data (``Sim.stacked_wrenches``'s numbers, a few
+        µs where that takes ~30): kept for the next records and written into ``out`` (6 per contact). The
+        data's arrays and ``out`` are bound once (again for another sim's data or another ``out``)."""
         data = sim.data
+        if data is not self._bound[0] or out is not self._bound[1]:
+            self.core.bind(data.cfrc_ext, data.subtree_com, data.site_xpos, data.site_xmat, out)
+            self._bound = (data, out)
         mujoco.mj_rnePostConstraint(sim.model, data)
-        self.core.measure(data.cfrc_ext, data.subtree_com, data.site_xpos, data.site_xmat, out)
+        self.core.measure()
         self.measured_stale = False
 
     def encode(

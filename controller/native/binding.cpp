@@ -305,9 +305,9 @@ NB_MODULE(_native, m) {
   }
   // ---- end of the RT step's block
   // ---- state encoder (state_encoder.cpp): controller/bus/state_record.py's StateEncoder, one call a sample.
-  // Arrays are taken as they are (float64 or uint8, contiguous: no conversion, no copy), the targets and the
-  // record once (kept alive with the encoder); the scalars and the integers as tuples, read before the GIL
-  // is released; encode returns the record's bytes (the sample).
+  // Arrays are taken as they are (float64 or uint8, contiguous: no conversion, no copy); the targets, the
+  // record and MuJoCo's arrays are handed once (kept alive with the encoder); the scalars and the integers as
+  // tuples, read before the GIL is released; encode returns the record's bytes (the sample).
   {
     nb::class_<wbc::StatePlan>(m, "StatePlan")
         .def(nb::init<>())
@@ -396,7 +396,7 @@ NB_MODULE(_native, m) {
             "step"_a.noconvert(), "measured"_a.noconvert().none(), "goals"_a.noconvert().none(), "scalars"_a,
             "ints"_a, "id"_a)
         .def(
-            "measure",
+            "bind",
             [](wbc::StateEncoder& self, const Rows& cfrc_ext, const Rows& subtree_com, const Rows& site_xpos,
                const Rows& site_xmat, const Out& out) {
               if (cfrc_ext.shape(1) != 6 || subtree_com.shape(1) != 3 || site_xpos.shape(1) != 3 ||
@@ -407,11 +407,12 @@ NB_MODULE(_native, m) {
               const wbc::ContactData data{cfrc_ext.data(), subtree_com.data(), site_xpos.data(), site_xmat.data(),
                                           static_cast<Eigen::Index>(cfrc_ext.shape(0)),
                                           static_cast<Eigen::Index>(site_xpos.shape(0))};
-              nb::gil_scoped_release release;
-              self.measure(data, out.data(), static_cast<Eigen::Index>(out.shape(0)));
+              self.bind(data, out.data(), static_cast<Eigen::Index>(out.shape(0)));
             },
             "cfrc_ext"_a.noconvert(), "subtree_com"_a.noconvert(), "site_xpos"_a.noconvert(),
-            "site_xmat"_a.noconvert(), "out"_a.noconvert());
+            "site_xmat"_a.noconvert(), "out"_a.noconvert(), nb::keep_alive<1, 2>(), nb::keep_alive<1, 3>(),
+            nb::keep_alive<1, 4>(), nb::keep_alive<1, 5>(), nb::keep_alive<1, 6>(), Release())
+        .def("measure", &wbc::StateEncoder::measure, Release());
     // the conversions the encoder makes, for the tests that compare them with MuJoCo's
     m.def(
         "mat2quat",

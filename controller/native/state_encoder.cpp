@@ -224,13 +224,21 @@ StateEncoder::StateEncoder(const Controller& controller, StatePlan plan, const d
   measured_cop_.setConstant(2 * contacts_, std::numeric_limits<double>::quiet_NaN());
 }
 
-void StateEncoder::measure(const ContactData& d, double* out, Eigen::Index out_size) {
+void StateEncoder::bind(const ContactData& d, double* out, Eigen::Index out_size) {
   if (out_size != 6 * contacts_) throw Error(size_error("the measured wrenches' output", out_size, 6 * contacts_));
   for (std::size_t j = 0; j < plan_.sites.size(); ++j)
     if (plan_.sites[j] >= d.nsite || plan_.bodies[j] >= d.nbody || plan_.roots[j] >= d.nbody)
-      throw Error("state sample: contact #" + std::to_string(j) + "'s site " + std::to_string(plan_.sites[j]) +
+      throw Error("state encoder: contact #" + std::to_string(j) + "'s site " + std::to_string(plan_.sites[j]) +
                   " or body " + std::to_string(plan_.bodies[j]) + " is not in MuJoCo's data (" +
                   std::to_string(d.nsite) + " sites, " + std::to_string(d.nbody) + " bodies)");
+  std::lock_guard<std::mutex> lock(mutex_);
+  data_ = d;
+  measured_out_ = out;
+}
+
+void StateEncoder::measure() {
+  if (data_.cfrc_ext == nullptr) throw Error("state encoder: no MuJoCo data bound to measure from");
+  const ContactData& d = data_;
   std::lock_guard<std::mutex> lock(mutex_);
   for (int j = 0; j < contacts_; ++j) {
     const auto jj = static_cast<std::size_t>(j);
@@ -254,7 +262,7 @@ void StateEncoder::measure(const ContactData& d, double* out, Eigen::Index out_s
     }
     cop(w, measured_cop_.data() + 2 * j);
   }
-  std::copy(measured_.data(), measured_.data() + measured_.size(), out);
+  std::copy(measured_.data(), measured_.data() + measured_.size(), measured_out_);
 }
 
 void StateEncoder::check(const Sample& s) const {

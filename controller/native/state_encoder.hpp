@@ -92,10 +92,14 @@ class StateEncoder {
   // Write the record of the controller's last tick. Raises wbc::Error for a sample whose sizes do not fit;
   // nothing is written then.
   void encode(const Sample& sample);
+  // MuJoCo's data arrays the measurements read, and the caller's array they are also written into (6 per
+  // contact), until bound again. Raises wbc::Error for a site or body outside the arrays, or a wrong out.
+  void bind(const ContactData& data, double* out, Eigen::Index out_size);
   // The measured wrenches (6 per contact) the robot applies on the environment at each contact site, in the
-  // site's frame, moments about its origin (Sim.stacked_wrenches), from MuJoCo's data: kept for the next
-  // records and written into out (6 per contact). Raises wbc::Error for a site or body outside the arrays.
-  void measure(const ContactData& data, double* out, Eigen::Index out_size);
+  // site's frame, moments about its origin (Sim.stacked_wrenches), from the bound data after
+  // mj_rnePostConstraint: kept for the next records and written into the bound out. Raises wbc::Error if
+  // nothing is bound.
+  void measure();
 
  private:
   const Controller& controller_;
@@ -106,6 +110,8 @@ class StateEncoder {
   Eigen::VectorXd goal_values_;  // the goals as the record holds them (rotations as quaternions)
   Eigen::VectorXd measured_;     // the measured wrenches handed last (6 per contact) and their CoPs (2 each)
   Eigen::VectorXd measured_cop_;
+  ContactData data_{};             // bound MuJoCo arrays (null: none)
+  double* measured_out_ = nullptr;  // and where the measurements go too
   std::mutex mutex_;
 
   void check(const Sample& s) const;

@@ -117,28 +117,12 @@ std::string size_error(const char* what, Eigen::Index got, Eigen::Index want) {
          std::to_string(want);
 }
 
-}  // namespace
-
-StateEncoder::StateEncoder(const Controller& controller, StatePlan plan, const double* targets,
-                           Eigen::Index targets_size, std::uint8_t* record, Eigen::Index record_size)
-    : controller_(controller), plan_(std::move(plan)), targets_(targets), record_(record) {
-  const auto view = controller_.rt_view();
-  const RtController& rt = view.rt;
-  const std::vector<Task>& tasks = rt.stack().tasks();
-  const StepLayout& layout = rt.layout();
+// The plan's fields fit the controller (one offset per task and contact), lie inside the record, are aligned
+// and do not overlap; raises wbc::Error naming the first that does not.
+void check_plan(const StatePlan& plan, const std::vector<Task>& tasks, int nq, int nv, int contacts) {
   const auto m = tasks.size();
-  nq_ = controller_.nq();
-  nv_ = controller_.nv();
-  k_ = nv_ - 6;
-  contacts_ = (layout.contact_margin - layout.contact_wrench) / 6;
-  step_size_ = layout.size;
-  const int target_size = rt.stack().target_layout().size;
-  if (targets_size != target_size) throw Error(size_error("the targets", targets_size, target_size));
-  if (record_size != plan_.itemsize) throw Error(size_error("the record", record_size, plan_.itemsize));
-  if (reinterpret_cast<std::uintptr_t>(record) % alignof(double) != 0)
-    throw Error("state encoder: the record's buffer is not aligned to 8 bytes");
-  const auto nc = static_cast<std::size_t>(contacts_);
-
+  const auto nc = static_cast<std::size_t>(contacts);
+  const int k = nv - 6;
   // every field: (offset, bytes, alignment, name)
   std::vector<std::tuple<int, int, int, std::string>> fields;
   auto field = [&](int offset, int bytes, int align, const std::string& name) {
@@ -150,25 +134,25 @@ StateEncoder::StateEncoder(const Controller& controller, StatePlan plan, const d
       throw Error(std::string("state plan: ") + std::to_string(offsets.size()) + " offsets of " + what + " for " +
                   std::to_string(count) + " " + of);
   };
-  if (plan_.ints.size() != plan_.int_sizes.size())
-    throw Error("state plan: " + std::to_string(plan_.ints.size()) + " integer offsets but " +
-                std::to_string(plan_.int_sizes.size()) + " integer sizes");
-  for (std::size_t i = 0; i < plan_.scalars.size(); ++i) field(plan_.scalars[i], 8, 8, "scalar #" + std::to_string(i));
-  for (std::size_t i = 0; i < plan_.ints.size(); ++i) {
-    const int size = plan_.int_sizes[i];
+  if (plan.ints.size() != plan.int_sizes.size())
+    throw Error("state plan: " + std::to_string(plan.ints.size()) + " integer offsets but " +
+                std::to_string(plan.int_sizes.size()) + " integer sizes");
+  for (std::size_t i = 0; i < plan.scalars.size(); ++i) field(plan.scalars[i], 8, 8, "scalar #" + std::to_string(i));
+  for (std::size_t i = 0; i < plan.ints.size(); ++i) {
+    const int size = plan.int_sizes[i];
     if (size != 8 && size != 4 && size != 1)
       throw Error("state plan: integer #" + std::to_string(i) + " is " + std::to_string(size) +
                   " bytes wide; integers are 8, 4 or 1 bytes wide");
-    field(plan_.ints[i], size, size, "integer #" + std::to_string(i));
+    field(plan.ints[i], size, size, "integer #" + std::to_string(i));
   }
-  field(plan_.q, 8 * nq_, 8, "q");
-  field(plan_.v, 8 * nv_, 8, "v");
-  field(plan_.com, 24, 8, "com");
-  field(plan_.tau, 8 * k_, 8, "tau");
+  field(plan.q, 8 * nq, 8, "q");
+  field(plan.v, 8 * nv, 8, "v");
+  field(plan.com, 24, 8, "com");
+  field(plan.tau, 8 * k, 8, "tau");
   const std::vector<std::pair<const std::vector<int>*, std::string>> per_task = {
-      {&plan_.target, "target"}, {&plan_.goal, "goal"}, {&plan_.actual, "actual"},
-      {&plan_.error, "error"},   {&plan_.ref, "ref"},   {&plan_.opt, "opt"},
-      {&plan_.amendment, "amendment"}, {&plan_.kp, "kp"}, {&plan_.kv, "kv"}};
+      {&plan.target, "target"}, {&plan.goal, "goal"}, {&plan.actual, "actual"},
+      {&plan.error, "error"},   {&plan.ref, "ref"},   {&plan.opt, "opt"},
+      {&plan.amendment, "amendment"}, {&plan.kp, "kp"}, {&plan.kv, "kv"}};
   for (const auto& [offsets, name] : per_task) {
     per(*offsets, m, name.c_str(), "tasks");
     const bool value = name == "target" || name == "goal" || name == "actual";
@@ -180,21 +164,21 @@ StateEncoder::StateEncoder(const Controller& controller, StatePlan plan, const d
     }
   }
   const std::vector<std::tuple<const std::vector<int>*, std::string, int>> per_contact = {
-      {&plan_.wrench_pred, "wrench_pred", 6}, {&plan_.wrench_meas, "wrench_meas", 6}, {&plan_.cop_pred, "cop_pred", 2},
-      {&plan_.cop_meas, "cop_meas", 2}, {&plan_.margin, "margin", kRowsPerContact}};
+      {&plan.wrench_pred, "wrench_pred", 6}, {&plan.wrench_meas, "wrench_meas", 6}, {&plan.cop_pred, "cop_pred", 2},
+      {&plan.cop_meas, "cop_meas", 2}, {&plan.margin, "margin", kRowsPerContact}};
   for (const auto& [offsets, name, width] : per_contact) {
     per(*offsets, nc, name.c_str(), "contacts");
     for (std::size_t j = 0; j < nc; ++j)
       field((*offsets)[j], 8 * width, 8, "contact #" + std::to_string(j) + " " + name);
   }
-  for (const auto& [indices, name] : {std::pair{&plan_.sites, "sites"}, std::pair{&plan_.bodies, "bodies"},
-                                      std::pair{&plan_.roots, "roots"}}) {
+  for (const auto& [indices, name] : {std::pair{&plan.sites, "sites"}, std::pair{&plan.bodies, "bodies"},
+                                      std::pair{&plan.roots, "roots"}}) {
     per(*indices, nc, name, "contacts");
     for (int index : *indices)
       if (index < 0) throw Error(std::string("state plan: a negative index among the contacts' ") + name);
   }
-  if (plan_.id_size < 0) throw Error("state plan: id_size < 0");
-  field(plan_.last_command_id, plan_.id_size, 1, "last_command_id");
+  if (plan.id_size < 0) throw Error("state plan: id_size < 0");
+  field(plan.last_command_id, plan.id_size, 1, "last_command_id");
 
   std::sort(fields.begin(), fields.end());
   std::string previous;  // the field that ends last so far
@@ -203,9 +187,9 @@ StateEncoder::StateEncoder(const Controller& controller, StatePlan plan, const d
     if (offset % align != 0)
       throw Error("state plan: " + name + " at byte " + std::to_string(offset) + " is not aligned to " +
                   std::to_string(align) + " bytes");
-    if (offset + bytes > plan_.itemsize)
+    if (offset + bytes > plan.itemsize)
       throw Error("state plan: " + name + " (bytes " + std::to_string(offset) + "–" + std::to_string(offset + bytes) +
-                  ") ends past the record's " + std::to_string(plan_.itemsize) + " bytes");
+                  ") ends past the record's " + std::to_string(plan.itemsize) + " bytes");
     if (bytes == 0) continue;
     if (offset < end)
       throw Error("state plan: " + name + " at byte " + std::to_string(offset) + " overlaps " + previous +
@@ -213,6 +197,30 @@ StateEncoder::StateEncoder(const Controller& controller, StatePlan plan, const d
     previous = name;
     end = offset + bytes;
   }
+
+}
+
+}  // namespace
+
+StateEncoder::StateEncoder(const Controller& controller, StatePlan plan, const double* targets,
+                           Eigen::Index targets_size, std::uint8_t* record, Eigen::Index record_size)
+    : controller_(controller), plan_(std::move(plan)), targets_(targets), record_(record) {
+  const auto view = controller_.rt_view();
+  const RtController& rt = view.rt;
+  const std::vector<Task>& tasks = rt.stack().tasks();
+  const StepLayout& layout = rt.layout();
+  nq_ = controller_.nq();
+  nv_ = controller_.nv();
+  k_ = nv_ - 6;
+  contacts_ = (layout.contact_margin - layout.contact_wrench) / 6;
+  step_size_ = layout.size;
+  const int target_size = rt.stack().target_layout().size;
+  if (targets_size != target_size) throw Error(size_error("the targets", targets_size, target_size));
+  if (record_size != plan_.itemsize) throw Error(size_error("the record", record_size, plan_.itemsize));
+  if (reinterpret_cast<std::uintptr_t>(record) % alignof(double) != 0)
+    throw Error("state encoder: the record's buffer is not aligned to 8 bytes");
+
+  check_plan(plan_, tasks, nq_, nv_, contacts_);
 
   int goal_width = 0;
   for (const Task& task : tasks) {

@@ -204,9 +204,9 @@ class StateEncoder:
     (``controller/native/state_encoder.cpp``, :mod:`controller.bus.native_state`) writes the whole record from
     the tick's output buffer, the packed targets and the controller's RT state (q, q̇, CoM, task values,
     gains); Python hands it the scalars and integers (:meth:`scalars`, :meth:`ints`) and the goals when they
-    change, and has it read the measured wrenches from MuJoCo's data when they are due. A
-    tick that the native step did not produce (a baseline method's, a blend after a method switch) and the
-    python backend take the Python path, which gives the same bytes:
+    change, and has it read the measured wrenches from MuJoCo's data when they are due. A tick that the
+    native step did not produce (a baseline method's, a blend after a method switch) and the python backend
+    take the Python path, which writes the same bytes (tests/test_native_state_encoder.py):
 
     Every float64 field is written by one ``np.concatenate`` of the tick's arrays, in record order (see
     :func:`state_fields`), into a float64 view of the record; the integers, flags and id follow as slice

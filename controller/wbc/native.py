@@ -215,9 +215,14 @@ class NativeBackend:
             _TargetSlots(self.targets, task, offsets[4 * i : 4 * i + 4]) for i, task in enumerate(self.tasks)
         ]
         self._packed: list[object | None] = [None] * len(self.tasks)  # the TaskTarget each task's slots hold
+        #: The sequence of targets packed last (the state encoder reuses the flat vector for the same list).
+        self.packed_targets: object | None = None
         #: Offsets of torque, torque_raw, reference, xdd_opt, amendment, errors, contact_wrench,
         #: contact_margin and the size of a step's output buffer.
         self.step_offsets = tuple(self.core.step_offsets())
+        #: The output buffer of the last tick (``StepOutput``'s arrays are views into it), None before one:
+        #: the state encoder reads it with the RT state that tick left in the core.
+        self.output: np.ndarray | None = None
         self._adopted: tuple[object, Any] | None = None  # (a Python-made snapshot, its native handle)
 
     # ---- snapshots
@@ -309,6 +314,7 @@ class NativeBackend:
                 packed[i] = None
                 self._slots[i].fill(target)
                 packed[i] = target
+        self.packed_targets = targets
         return self.targets
 
 

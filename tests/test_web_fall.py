@@ -135,7 +135,8 @@ def test_a_fall_shows_its_banner_freezes_the_plots_and_reset_brings_the_robot_ba
     up = probe.wait_for(lambda r: np.isnan(r["fell_t"]) and float(r["t"]) > 1.0, 60.0, "1 s after the reset")
     assert abs(float(up["com"][2]) - float(standing["com"][2])) < 0.01  # standing again
     assert int(up["fall_cause"]) == -1
-    page.get_by_text("The robot fell", exact=False).first.wait_for(state="hidden", timeout=30_000)
+    # the banner goes (the event log below keeps its line "fell: The robot fell at …")
+    page.get_by_text(f"{sentence} — Reset", exact=True).wait_for(state="hidden", timeout=30_000)
     assert not reset.is_visible()
     t, _ = studio.built.plots.history.ordered()
     assert t.size > 10 and float(t[-1]) < float(down["fell_t"])  # plotting again, from the reset's t = 0

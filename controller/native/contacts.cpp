@@ -10,6 +10,12 @@
 
 namespace wbc {
 
+std::vector<PlaneContact> PlaneContact::from_specs(const std::vector<ContactSpec>& specs) {
+  std::vector<PlaneContact> contacts;
+  for (const ContactSpec& c : specs) contacts.push_back(from_spec(c));
+  return contacts;
+}
+
 PlaneContact PlaneContact::from_spec(const ContactSpec& spec) {
   PlaneContact c;
   c.name = spec.name;

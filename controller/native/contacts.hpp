@@ -23,6 +23,7 @@ struct PlaneContact {
   double cop_x_min = 0, cop_x_max = 0, cop_y_min = 0, cop_y_max = 0;  // [m]
 
   static PlaneContact from_spec(const ContactSpec& spec);
+  static std::vector<PlaneContact> from_specs(const std::vector<ContactSpec>& specs);  // each by from_spec
   // C (11 × 6) and d (11,) with C F ≤ d ⇔ eq. 15 for this contact.
   void rows(Eigen::Ref<Eigen::Matrix<double, kRowsPerContact, 6>> c,
             Eigen::Ref<Eigen::Matrix<double, kRowsPerContact, 1>> d) const;

@@ -149,22 +149,6 @@ Robot::TaskEvaluation Robot::evaluate_tasks(const std::vector<TaskSpec>& specs, 
 
 // ------------------------------------------------------------------------------------------- Controller
 
-namespace {
-
-std::vector<Task> tasks_of(const ControllerSpec& spec, int nv) {
-  std::vector<Task> tasks;
-  for (const TaskSpec& t : spec.tasks) tasks.push_back(Task::from_spec(t, nv));
-  return tasks;
-}
-
-std::vector<PlaneContact> contacts_of(const ControllerSpec& spec) {
-  std::vector<PlaneContact> contacts;
-  for (const ContactSpec& c : spec.contacts) contacts.push_back(PlaneContact::from_spec(c));
-  return contacts;
-}
-
-}  // namespace
-
 struct Controller::Impl {
   const pinocchio::Model model;  // read by both sides, never written
   ControllerSpec spec;
@@ -184,8 +168,8 @@ struct Controller::Impl {
         spec(s),
         rt(model, spec),
         nonrt_kin(model),
-        nonrt_stack(tasks_of(spec, model.nv)),
-        contacts(contacts_of(spec)),
+        nonrt_stack(Task::from_specs(spec.tasks, model.nv)),
+        contacts(PlaneContact::from_specs(spec.contacts)),
         terms(qp_terms_spec(nonrt_stack.tasks(), contacts, spec.settings.wrench_scale)) {}
   void check_state(const ConstRef& q, const ConstRef& v) const {
     if (q.size() != model.nq || v.size() != model.nv)

@@ -13,17 +13,6 @@ namespace {
 
 using ConstRef = Eigen::Ref<const Eigen::VectorXd>;
 
-std::vector<Task> tasks_of(const ControllerSpec& spec, int nv) {
-  std::vector<Task> tasks;
-  for (const TaskSpec& t : spec.tasks) tasks.push_back(Task::from_spec(t, nv));
-  return tasks;
-}
-
-std::vector<PlaneContact> contacts_of(const ControllerSpec& spec) {
-  std::vector<PlaneContact> contacts;
-  for (const ContactSpec& c : spec.contacts) contacts.push_back(PlaneContact::from_spec(c));
-  return contacts;
-}
 
 // step.py's _capture_rows_of: the stacked rows of the CoM task's x and y (the capture-point limits act on
 // them), if enabled (γ > 0).
@@ -55,9 +44,9 @@ std::string first_non_finite(const char* name, const ConstRef& x) {
 RtController::RtController(const pinocchio::Model& model, const ControllerSpec& spec)
     : model_(model),
       settings_(spec.settings),
-      contacts_(contacts_of(spec)),
+      contacts_(PlaneContact::from_specs(spec.contacts)),
       kin_(model),
-      stack_(tasks_of(spec, model.nv)),
+      stack_(Task::from_specs(spec.tasks, model.nv)),
       layout_(model.nv - 6, stack_.rows(), static_cast<int>(stack_.tasks().size()), 6 * static_cast<int>(contacts_.size())) {
   const int k = model.nv - 6;
   if (spec.torque_limit.size() != k)

@@ -31,6 +31,12 @@ std::vector<Part> parts_of(const std::string& kind, int frame_id, int nv, const 
 
 }  // namespace
 
+std::vector<Task> Task::from_specs(const std::vector<TaskSpec>& specs, int nv) {
+  std::vector<Task> tasks;
+  for (const TaskSpec& t : specs) tasks.push_back(from_spec(t, nv));
+  return tasks;
+}
+
 Task Task::from_spec(const TaskSpec& spec, int nv) {
   Task t;
   t.name = spec.name;

@@ -44,6 +44,7 @@ struct Task {
 
   // Raises wbc::Error for an unknown kind or rows outside the parts, as the Python side does.
   static Task from_spec(const TaskSpec& spec, int nv);
+  static std::vector<Task> from_specs(const std::vector<TaskSpec>& specs, int nv);  // each by from_spec
 };
 
 // Where each task's values, ẋ_d, ẍ_d and F* sit in the flat target vector.

@@ -333,6 +333,26 @@ def speed_line(record: np.void, deadline: str) -> str:
 
 
 @contextmanager
+def connected_studio(endpoint: str, timeout_s: float = 30.0) -> Iterator[StudioApp]:
+    """A studio in this process on a free loopback port, connected to the controller at ``endpoint``:
+    yields once its page is built from that controller's config; stops it on exit.
+
+    Raises:
+        AssertionError: If it is not connected within ``timeout_s`` [s] (the link it had is named).
+    """
+    app = StudioApp(AppOptions(port=free_port(), connect=endpoint))
+    app.start()
+    try:
+        end = time.monotonic() + timeout_s
+        while app.built is None or app.link != "alive":
+            assert time.monotonic() < end, f"the studio did not connect (link {app.link})"
+            time.sleep(0.1)
+        yield app
+    finally:
+        app.stop()
+
+
+@contextmanager
 def local_studio() -> Iterator[tuple[StudioApp, str]]:
     """A controller process and a studio in this process, both on free loopback ports (the screenshot and the
     measurement scripts): yields the started app and the controller's Zenoh endpoint; stops both on exit."""

@@ -29,7 +29,7 @@ import zenoh
 from controller.bus.zenoh_config import free_endpoint, free_port
 from controller.runtime.machine import LoadMeter, running_controllers
 from controller.runtime.sigterm import popen_holding_sigterm
-from server.app import AppOptions, StudioApp
+from server.app import StudioApp, connected_studio
 from server.browser import (
     SCENE_CANVAS,
     SMALL_VIEWPORT,
@@ -170,16 +170,8 @@ def probe(controller: Controller) -> Iterator[Probe]:
 
 @pytest.fixture(scope="module")
 def studio(controller: Controller, probe: Probe) -> Iterator[StudioApp]:
-    app = StudioApp(AppOptions(port=free_port(), connect=controller.endpoint))
-    app.start()
-    try:
-        end = time.monotonic() + 30
-        while app.built is None or app.link != "alive":
-            assert time.monotonic() < end, f"the studio did not connect (link {app.link})"
-            time.sleep(0.1)
+    with connected_studio(controller.endpoint) as app:
         yield app
-    finally:
-        app.stop()
 
 
 @pytest.fixture(scope="module")

@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from controller.bus.zenoh_config import free_endpoint, free_port
+from controller.bus.zenoh_config import free_endpoint
 from controller.runtime.sigterm import popen_holding_sigterm
 from controller.runtime.slowdown import CAUSES
-from server.app import AppOptions, StudioApp
+from server.app import StudioApp, connected_studio
 from server.browser import SMALL_VIEWPORT, chromium, open_live_page
 from server.plots import SAMPLE_S
 from tests.falls import FAR_SIDEWAYS, wide_com_workspace
@@ -65,21 +65,6 @@ def spawned(*extra: str) -> Iterator[str]:
 
 
 @contextmanager
-def studio_of(endpoint: str) -> Iterator[StudioApp]:
-    """The real studio connected to ``endpoint`` (waits until it is)."""
-    app = StudioApp(AppOptions(port=free_port(), connect=endpoint))
-    app.start()
-    try:
-        end = time.monotonic() + 30
-        while app.built is None or app.link != "alive":
-            assert time.monotonic() < end, f"the studio did not connect (link {app.link})"
-            time.sleep(0.1)
-        yield app
-    finally:
-        app.stop()
-
-
-@contextmanager
 def probe_of(endpoint: str) -> Iterator[Probe]:
     """This test's own client of the controller, with its config fetched."""
     p = Probe(endpoint)
@@ -104,7 +89,7 @@ def probe(endpoint: str) -> Iterator[Probe]:
 
 @pytest.fixture(scope="module")
 def studio(endpoint: str, probe: Probe) -> Iterator[StudioApp]:
-    with studio_of(endpoint) as app:
+    with connected_studio(endpoint) as app:
         yield app
 
 
@@ -146,7 +131,7 @@ def test_the_status_block_says_the_controller_is_slowed_down_and_why(browser: An
     with (
         spawned("--max-snapshot-age", "0") as endpoint,
         probe_of(endpoint) as probe,
-        studio_of(endpoint) as app,
+        connected_studio(endpoint) as app,
     ):
         assert probe.config["runtime"]["max_snapshot_age"] == 0  # type: ignore[attr-defined]
         slow = probe.wait_for(lambda r: np.isfinite(r["rtf"]), 60.0, "the first status window")

@@ -129,19 +129,17 @@ class NonRtThread:
         Raises:
             NonRtError: If the thread failed, or nothing young enough came within ``timeout_s`` [s].
         """
-        end = time.monotonic() + timeout_s
-        while True:
-            self._published.clear()  # before the read: a publish after it sets the event again
-            snap = self._snapshot.read()
-            if snap.tick >= min_tick and snap is not newer_than:
-                return snap
-            self.check()
-            if stopping is not None and stopping.is_set():
-                return None
-            left = end - time.monotonic()
-            if left <= 0:
-                raise NonRtError(too_late_message(min_tick, snap.tick, timeout_s, "thread"))
-            self._published.wait(min(left, CHECK_EVERY_S))
+        return wait_for_snapshot(
+            self._published.clear,  # before the read: a publish after it sets the event again
+            self._snapshot.read,
+            self.check,
+            self._published.wait,
+            min_tick,
+            timeout_s,
+            stopping,
+            newer_than,
+            "thread",
+        )
 
     def check(self) -> None:
         """Raise :class:`NonRtError` if the thread failed."""
@@ -155,6 +153,39 @@ class NonRtThread:
         if self._thread is not None:
             self._thread.join(timeout=10.0)
             self._thread = None
+
+
+def wait_for_snapshot(
+    arm: Callable[[], object],
+    latest: Callable[[], DynamicsSnapshot],
+    check: Callable[[], None],
+    block: Callable[[float], object],
+    min_tick: int,
+    timeout_s: float,
+    stopping: threading.Event | None,
+    newer_than: DynamicsSnapshot | None,
+    carrier: str,
+) -> DynamicsSnapshot | None:
+    """The wait of both non-RT carriers (thread, worker process): ``arm`` the wake-up, read the ``latest``
+    snapshot, return it if it is of ``min_tick`` or later and not ``newer_than``; else ``check`` the carrier,
+    give up (None) if ``stopping`` is set, and ``block`` off the CPU for at most :data:`CHECK_EVERY_S`.
+
+    Raises:
+        NonRtError: Nothing young enough within ``timeout_s`` [s] (or ``check``'s error).
+    """
+    end = time.monotonic() + timeout_s
+    while True:
+        arm()
+        snap = latest()
+        if snap.tick >= min_tick and snap is not newer_than:
+            return snap
+        check()
+        if stopping is not None and stopping.is_set():
+            return None
+        left = end - time.monotonic()
+        if left <= 0:
+            raise NonRtError(too_late_message(min_tick, snap.tick, timeout_s, carrier))
+        block(min(left, CHECK_EVERY_S))
 
 
 def too_late_message(wanted: int, newest: int, timeout_s: float, carrier: str) -> str:

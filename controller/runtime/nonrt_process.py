@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from controller.baselines.methods import METHODS
 from controller.runtime.exchange import SeqlockBuffer
-from controller.runtime.nonrt import CHECK_EVERY_S, IDLE_POLL_S, NonRtError, too_late_message
+from controller.runtime.nonrt import IDLE_POLL_S, NonRtError, wait_for_snapshot
 from controller.runtime.scheduling import renice
 from controller.runtime.snapshot_codec import SnapshotChannel, SnapshotCodec
 from controller.scenarios.source import AssemblySource
@@ -274,19 +274,17 @@ class NonRtProcess:
         """
         assert self._wakeup is not None, "start() first"
         fd = self._wakeup.fileno()
-        end = time.monotonic() + timeout_s
-        while True:
-            self._drain(fd)  # before the poll: a publish after it leaves a byte to wake on
-            snap = self.latest()
-            if snap.tick >= min_tick and snap is not newer_than:
-                return snap
-            self.check()
-            if stopping is not None and stopping.is_set():
-                return None
-            left = end - time.monotonic()
-            if left <= 0:
-                raise NonRtError(too_late_message(min_tick, snap.tick, timeout_s, "worker"))
-            select.select([fd], [], [], min(left, CHECK_EVERY_S))
+        return wait_for_snapshot(
+            lambda: self._drain(fd),  # before the poll: a publish after it leaves a byte to wake on
+            self.latest,
+            self.check,
+            lambda seconds: select.select([fd], [], [], seconds),
+            min_tick,
+            timeout_s,
+            stopping,
+            newer_than,
+            "worker",
+        )
 
     @staticmethod
     def _drain(fd: int) -> None:

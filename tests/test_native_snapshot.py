@@ -429,3 +429,34 @@ def test_unknown_resolution_raises_the_pythons_error(wall_robot: Any) -> None:
         backend.snapshot(q, 0, "rebalance", ())
     assert str(got.value) == str(reference.value)
     assert "allowed: dynamically_consistent, pseudo_inverse" in str(got.value)
+
+
+def test_a_native_snapshot_reads_and_pickles_as_a_dynamics_snapshot(wall_robot: Any) -> None:
+    """The native backend's snapshot makes its fields when first read (``native.NativeSnapshot``): every
+    field reads as the handle's, and pickling gives the plain ``DynamicsSnapshot`` without the handle."""
+    import dataclasses
+    import pickle
+
+    tasks, contacts = make_tasks(wall_robot, TABLE1), make_contacts(wall_robot)
+    backend = native.NativeBackend(
+        wall_robot.pin_model, tasks, contacts, wall_robot.torque_limits, [1.0] * 5, 1.0, ControllerSettings()
+    )
+    snap = backend.snapshot(wall_robot.standing_q, 7, "dynamically_consistent", dynamics.task_slices(tasks))
+    assert isinstance(snap, dynamics.DynamicsSnapshot) and snap.tick == 7
+    handle = snap.native
+    for name in MATRICES:
+        np.testing.assert_array_equal(getattr(snap, name), getattr(handle, name))
+    np.testing.assert_array_equal(snap.q, wall_robot.standing_q)
+    assert snap.w_rank == handle.w_rank and len(snap.qp_terms) == 5 and len(snap.lambdas) == len(tasks)
+    copy = pickle.loads(pickle.dumps(snap))
+    assert type(copy) is dynamics.DynamicsSnapshot and copy.native is None
+    for f in dataclasses.fields(dynamics.DynamicsSnapshot):
+        if f.name == "native":
+            continue
+        mine, theirs = getattr(snap, f.name), getattr(copy, f.name)
+        if isinstance(mine, tuple) and mine and isinstance(mine[0], np.ndarray):
+            assert all(np.array_equal(a, b) for a, b in zip(mine, theirs, strict=True)), f.name
+        else:
+            np.testing.assert_array_equal(mine, theirs, err_msg=f.name)
+    with pytest.raises(AttributeError):
+        _ = snap.not_a_field  # type: ignore[attr-defined]

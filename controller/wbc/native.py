@@ -15,7 +15,9 @@ source is newer than the compiled module (``pip install --no-build-isolation -e 
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import operator
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
@@ -26,6 +28,7 @@ import pinocchio as pin
 
 from controller.errors import WbcError
 from controller.wbc.contacts import PlaneContact
+from controller.wbc.dynamics import DynamicsSnapshot
 from controller.wbc.tasks.task import Task
 
 #: Where the C++ sources live (their modification times tell whether the module is stale).
@@ -240,28 +243,9 @@ class NativeBackend:
 
     @staticmethod
     def wrap(handle: Any, task_slices: tuple[slice, ...]) -> Any:
-        """A native snapshot handle as a ``DynamicsSnapshot`` (its arrays are views of the handle's)."""
-        from controller.wbc.dynamics import DynamicsSnapshot
-
-        return DynamicsSnapshot(
-            tick=int(handle.tick),
-            q=np.asarray(handle.q),
-            task_slices=task_slices,
-            jbar_c_t=handle.jbar_c_t,
-            lambda_c=handle.lambda_c,
-            jbar_c_t_s=handle.jbar_c_t_s,
-            j_phi=handle.j_phi,
-            j_jbar_c=handle.j_jbar_c,
-            t_tasks=handle.t_tasks,
-            t_w=handle.t_w,
-            grasp=handle.grasp,
-            lambdas=tuple(handle.lambdas),
-            task_full_rank=tuple(bool(f) for f in handle.task_full_rank),
-            w_rank=int(handle.w_rank),
-            compute_ns=int(handle.compute_ns),
-            qp_terms=(handle.t_rho, handle.e, handle.pe, handle.epe, handle.c_contact),
-            native=handle,
-        )
+        """A native snapshot handle as a ``DynamicsSnapshot`` (:class:`NativeSnapshot`: its matrices are
+        views of the handle's, made when first read)."""
+        return NativeSnapshot(handle, task_slices)
 
     def handle(self, snap: Any) -> Any:
         """The native copy of ``snap``: its own, or adopted once from its arrays (Python's, a worker's)."""
@@ -316,6 +300,56 @@ class NativeBackend:
                 packed[i] = target
         self.packed_targets = targets
         return self.targets
+
+
+#: How each matrix field of a ``DynamicsSnapshot`` reads from a native handle.
+_LAZY_FIELDS: dict[str, Callable[[Any], Any]] = {
+    "q": lambda h: np.asarray(h.q),
+    **{
+        name: operator.attrgetter(name)
+        for name in ("jbar_c_t", "lambda_c", "jbar_c_t_s", "j_phi", "j_jbar_c", "t_tasks", "t_w", "grasp")
+    },
+    "lambdas": lambda h: tuple(h.lambdas),
+    "task_full_rank": lambda h: tuple(bool(f) for f in h.task_full_rank),
+    "w_rank": lambda h: int(h.w_rank),
+}
+
+
+class NativeSnapshot(DynamicsSnapshot):
+    """A ``DynamicsSnapshot`` over a native handle. ``tick``, ``compute_ns``, ``task_slices`` and ``native``
+    are set at once; every other field is read from the handle when first asked for and kept (a view of the
+    handle's matrix): the RT tick on the native backend reads none of them, and making them all costs
+    ~30 µs a snapshot in Python. Equal, printable, pickled and flattened (``snapshot_codec.py``) as any
+    ``DynamicsSnapshot``."""
+
+    def __init__(self, handle: Any, task_slices: tuple[slice, ...]) -> None:
+        put = object.__setattr__  # the dataclass is frozen
+        put(self, "native", handle)
+        put(self, "task_slices", task_slices)
+        put(self, "tick", int(handle.tick))
+        put(self, "compute_ns", int(handle.compute_ns))
+
+    def __getattr__(self, name: str) -> Any:  # only called for a field not read yet
+        read = _LAZY_FIELDS.get(name)
+        if read is None or "native" not in self.__dict__:
+            raise AttributeError(name)
+        value = read(self.__dict__["native"])
+        object.__setattr__(self, name, value)
+        return value
+
+    @property
+    def qp_terms(self) -> tuple[np.ndarray, ...]:  # a property: the dataclass has a class default for it
+        terms = self.__dict__.get("_qp_terms")
+        if terms is None:
+            h = self.__dict__["native"]
+            terms = (h.t_rho, h.e, h.pe, h.epe, h.c_contact)
+            object.__setattr__(self, "_qp_terms", terms)
+        return terms
+
+    def __reduce__(self) -> Any:  # pickled as the plain DynamicsSnapshot it reads as (without the handle)
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(DynamicsSnapshot)}
+        values["native"] = None
+        return (DynamicsSnapshot, tuple(values.values()))
 
 
 class _TargetSlots:

@@ -85,6 +85,9 @@ def _parser() -> argparse.ArgumentParser:
     lb.add_argument("--stand", type=float, default=30.0, help="wall time standing before the move [s]")
     lb.add_argument("--busy", type=int, default=2, help="busy-looping processes beside the controller")
     lb.add_argument("--repeat", type=int, default=1, help="rounds over --runs (alternated)")
+    from controller.bench import loop_bench
+
+    loop_bench.add_parser(sub)
     m = sub.add_parser("compare", help="one scenario with several methods: overlay figures and a table")
     m.add_argument("--scenario", required=True, help="scenario name or path")
     m.add_argument(
@@ -135,13 +138,22 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--method", choices=_METHODS, help=_METHOD_HELP)
     c.add_argument("--decomposition", choices=["cod", "svd"], help="rank-revealing factorisation")
     c.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
-    c.add_argument("--nonrt", choices=["process", "thread"], help="non-RT carrier (default: process)")
+    c.add_argument(
+        "--nonrt",
+        choices=["process", "thread"],
+        help="non-RT carrier (default: thread on the native backend, process on the python one)",
+    )
     c.add_argument(
         "--rt-priority",
         type=int,
-        help="SCHED_FIFO priority of the RT thread, 1-99 (default: none, busy-wait at nice -20)",
+        help="SCHED_FIFO priority of the RT thread, 1-99 (default: none: nice -20)",
     )
-    c.add_argument("--no-spin", action="store_true", help="sleep between ticks instead of busy-waiting")
+    c.add_argument(
+        "--no-spin",
+        action="store_true",
+        help="sleep to each due time (default: spin its last 0.1 ms on the native backend, the whole "
+        "slack on the python one)",
+    )
     c.add_argument(
         "--nonrt-nice", type=int, help="nice value of the non-RT worker, -20..19 (below 0 needs CAP_SYS_NICE)"
     )
@@ -172,11 +184,11 @@ def _controller(args: argparse.Namespace) -> int:
     defaults = LoopOptions()
     fifo = args.rt_priority is not None and args.rt_priority > 0
     options = LoopOptions(
-        nonrt=args.nonrt or defaults.nonrt,
+        nonrt=args.nonrt,  # None: the backend's (LoopOptions.for_backend)
         duration_s=args.duration,
         rt_priority=args.rt_priority if fifo else None,
         # a SCHED_FIFO thread must sleep: the kernel throttles RT threads that busy-wait at 95 % of a CPU
-        spin_s=0.0 if fifo or args.no_spin else defaults.spin_s,
+        spin_s=0.0 if fifo or args.no_spin else None,
         nonrt_nice=defaults.nonrt_nice if args.nonrt_nice is None else args.nonrt_nice,
     )
     return run(settings, options, lambda line: print(line, flush=True))
@@ -507,6 +519,10 @@ def main(argv: list[str] | None = None) -> int:
             return _load_bench(args)
         if args.command == "encode-bench":
             return _encode_bench(args)
+        if args.command == "loop-bench":
+            from controller.bench import loop_bench
+
+            return loop_bench.main(args)
         if args.command == "server":
             from server.cli_studio import run_server
 

@@ -107,7 +107,9 @@ def _factorisation(w: np.ndarray, reps: int, expected_rank: int) -> dict[str, fl
     return {"w_cod_ms": cod, "w_svd_ms": svd, "w_ratio": round(svd / cod, 3)}
 
 
-def _interactive(seconds: float, options: LoopOptions) -> tuple[dict[str, Any], dict[str, Any]]:
+def interactive_figures(seconds: float, options: LoopOptions) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One paced run of ``options`` (``seconds`` of it): the bench's figures and their details, the first
+    0.5 s left out."""
     loop, meter = run_metered(options)
     status = loop.status
     assert status is not None
@@ -168,7 +170,11 @@ def _reference_block(
 
 
 def _load(meter: LoadMeter) -> dict[str, float]:
-    return {"foreign_cores": round(meter.foreign_cores, 3), "steal_cores": round(meter.steal_cores, 3)}
+    return {
+        "foreign_cores": round(meter.foreign_cores, 3),
+        "steal_cores": round(meter.steal_cores, 3),
+        "own_cores": round(meter.own_cores, 3),  # this process and its worker
+    }
 
 
 @dataclass(frozen=True)
@@ -291,8 +297,9 @@ def run_bench(
     }
     details["cod_vs_svd"] = {"w_shape": list(w.shape), "w_rank": snap.w_rank, "reps": reps}
 
-    progress(f"interactive: paced 1 kHz for {seconds:g} s ({interactive.nonrt} non-RT side)")
-    figures, details["interactive"] = _interactive(seconds, interactive)
+    carrier = interactive.nonrt or "the backend's"
+    progress(f"interactive: paced 1 kHz for {seconds:g} s ({carrier} non-RT side)")
+    figures, details["interactive"] = interactive_figures(seconds, interactive)
     bench: dict[str, Any] = {
         "machine": machine_info(),
         "rt_ms": {

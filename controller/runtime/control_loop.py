@@ -52,8 +52,9 @@ class ControlLoop:
                 the next one (e.g. to publish the tick's state; see ``loop_options.py``).
         """
         options.validate()
-        self.options = options
         self.assembly = options.source.build()
+        #: The options as run: the backend's defaults filled in (``LoopOptions.for_backend``).
+        self.options = options = options.for_backend(self.assembly.controller.settings.backend)
         spec, robot = self.assembly.spec, self.assembly.robot
         self.sim = Sim(robot, joint_damping=spec.sim.joint_damping)
         self.dt = float(robot.mj_model.opt.timestep)  # [s] one tick
@@ -202,12 +203,13 @@ class ControlLoop:
         assert nonrt is not None
         period, window = self.period_ns, o.status_every
         n_max = math.inf if o.duration_s is None else round(o.duration_s / self.dt)
+        assert o.spin_s is not None  # filled in by for_backend
         pacer = Pacer(period, round(o.resync_s * 1e9), round(o.spin_s * 1e9)) if o.paced else None
         clock, stop, commands = time.perf_counter_ns, self._stop, self.commands
         adopt_ns = math.inf if o.adopt_lateness_s is None else o.adopt_lateness_s * 1e9
         max_age = o.adopt_max_age
         preparing = o.prefetch and o.prepare and o.paced
-        every = o.adopt_every if o.adopt_every is not None else (2 if o.paced else 1)
+        every = o.adopt_every if o.adopt_every is not None else 1  # paced: the backend's (for_backend)
         adopted_at = -every
         snap = previous = first
         prefetch, reset_on_divergence, post_next = o.prefetch, o.reset_on_divergence, o.post_next_state

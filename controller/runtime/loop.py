@@ -7,8 +7,8 @@ hook, status), its options (``loop_options.py``), and :func:`run_async`, the asy
 
 RT thread, every tick: drain commands → the sim state → take the newest snapshot (never waits) → targets →
 ``WholeBodyController.step`` → apply Γ → ``Sim.step`` → post the next state to the non-RT side → hook →
-record timing. The non-RT side (a worker process by default, or a thread: ``nonrt*.py``) loops on the newest
-state and publishes snapshots.
+record timing. The non-RT side (a thread on the native backend, a worker process on the Python one:
+``nonrt*.py``) loops on the newest state and publishes snapshots.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class _Recording:
 
 def run_async(
     options: RunOptions,
-    nonrt: str = "process",
+    nonrt: str | None = None,
     paced: bool = False,
     switch_interval_s: float | None = None,
     progress: Callable[[float, float], None] | None = None,
@@ -82,7 +82,7 @@ def run_async(
     Args:
         options: Scenario, weights, method, duration, decomposition (``snapshot_every`` is ignored: the
             snapshot age is whatever the non-RT side achieves).
-        nonrt: "process" or "thread".
+        nonrt: "process" or "thread"; None: the backend's (``LoopOptions.for_backend``).
         paced: True: wall-clock 1 kHz; False: as fast as possible.
         switch_interval_s: ``sys.setswitchinterval`` for the thread route [s].
         progress: Called about twice a second with (simulated, total) time [s].
@@ -117,7 +117,7 @@ def run_async(
     fall = loop.context.fall.fallen
     summary = make_summary(asm, recording.recorder, duration, status.wall_time_s, fall, 0, loop.dt)
     summary["async"] = {
-        "nonrt": nonrt,
+        "nonrt": loop.options.nonrt,
         "paced": paced,
         "deadline": loop_options.deadline,
         "max_snapshot_age": loop_options.max_snapshot_age,

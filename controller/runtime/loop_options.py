@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import NamedTuple
+from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
 
 from controller.errors import WbcError
 from controller.robot.sim import Sim, SimState
@@ -54,9 +54,16 @@ class LoopError(WbcError):
 class LoopOptions:
     """How to run the two-sided loop (validated by :meth:`validate`).
 
-    The defaults are the measured best on this 2-core VM (docs/performance.md): a worker
-    process for the non-RT side (threads share the GIL: 49–98 % late ticks), busy-waiting through the slack
-    instead of sleeping (an idle vCPU makes the next tick ~40 % slower: 13–21 % late → < 1 %), the RT
+    The defaults are the measured best on this 2-core VM (docs/performance.md), and three of them depend on
+    the backend (:data:`BACKEND_DEFAULTS`, filled in by :meth:`for_backend` when the loop is built). On the
+    native core (a tick ~0.06 ms, a snapshot ~0.2 ms, the GIL released inside both) the non-RT side is a
+    thread of this process, the RT thread sleeps to 0.1 ms before each due time and then spins, and every
+    tick adopts the newest snapshot: ``wbc-studio loop-bench``, alternated 12 s runs of paper-1 at the hard
+    deadline, gave 0–0.017 % late ticks, RTF 1.000, snapshot age p99 1 tick and 0.50 of a core for the
+    controller, against 0.096 % late, age p99 44 and 0.76 of a core for the worker process with the
+    busy-wait. On the Python backend a thread shares the GIL with the tick (49–98 % late), so the non-RT
+    side is a worker process, the RT thread busy-waits through the slack (an idle vCPU made the next
+    CPython tick ~40 % slower: 13–21 % late → < 1 %) and adopts a snapshot every 2nd tick. On both: the RT
     thread at nice −20 when the OS allows it (SCHED_FIFO cannot busy-wait: the kernel throttles RT threads
     at 95 % of a CPU), the next snapshot fetched in the slack after each tick, and a re-sync as soon as
     the loop is 2 ms behind. design.md §6 asks for a re-sync only beyond 0.1 s; measured, catching up
@@ -79,13 +86,14 @@ class LoopOptions:
             (docs/performance.md, "The soft deadline").
         snapshot_timeout_s: Soft deadline: a wait for the snapshot that lasts longer than this [s] stops the
             loop with an error (a hung non-RT side; a dead or failed one stops it at once).
-        nonrt: Non-RT carrier, one of :data:`NONRT_KINDS`.
+        nonrt: Non-RT carrier, one of :data:`NONRT_KINDS`; None: the backend's (:data:`BACKEND_DEFAULTS`).
         paced: True: one tick per sim timestep of wall time (1 kHz); False: as fast as possible.
         duration_s: Stop after this much simulated time [s]; None runs until :meth:`stop`.
         switch_interval_s: With ``nonrt="thread"``: ``sys.setswitchinterval`` during the run [s]
             (None keeps the interpreter's, 5 ms by default).
         resync_s: Paced: re-sync when behind schedule by more than this [s] (0.1 s: design.md §6).
-        spin_s: Paced: busy-wait this long before each due time instead of sleeping [s].
+        spin_s: Paced: busy-wait this long before each due time instead of sleeping [s] (≥ the period:
+            never sleep); None: the backend's (:data:`BACKEND_DEFAULTS`).
         rt_timer_slack_ns: The RT thread's timer slack [ns] (Linux): 1 makes its ``time.sleep(0)`` busy-wait
             a real one (~7 µs a turn, on the CPU) instead of 50 µs naps; None (the default) keeps the OS's
             50 µs — measured, 1 ns gave a modest, noisy gain alone and takes ~12 % more of a CPU from
@@ -118,12 +126,11 @@ class LoopOptions:
             costs (strategy study, docs/performance.md: RT p50 0.25–0.39 → 0.17–0.32 ms). Unpaced loops
             never prepare: there it would add a solve to every adoption.
         adopt_every: ... and at most every this many ticks [ticks]: each adoption costs the RT tick the QP's
-            full matrix update (~0.08 ms) or, with ``prepare``, the slack ~0.1 ms and the worker a busier
-            neighbour; adopting every 2nd or 3rd tick halves or thirds that for one or two ticks of
-            snapshot age. None: 2 when paced (late ticks 2.0 → 0.56 %, age p99 5 → 4 without ``prepare``;
-            with it, every tick gave fewer late ticks on a fast machine and more on a slow one), 1 unpaced
-            (ticks then come faster than snapshots, and the age in ticks grows with the speed: with 2, one
-            of two 20 s runs of paper-1 lifted a foot).
+            full matrix update or, with ``prepare``, the slack that update. None: 1 unpaced (ticks then come
+            faster than snapshots, and the age in ticks grows with the speed: with 2, one of two 20 s runs
+            of paper-1 lifted a foot); paced, the backend's (:data:`BACKEND_DEFAULTS`): 1 on the native
+            core (age p99 2 → 1 at no measurable cost, ``loop-bench``), 2 on the Python one (late ticks
+            2.0 → 0.56 %, age p99 5 → 4 without ``prepare``).
         adopt_max_age: ... unless the snapshot in use is this old [ticks]: then take the newest anyway.
         status_every: Ticks per status window (the status line, rate and percentiles) [ticks].
         ring_ticks: Ticks of timing kept in the ring buffer [ticks].
@@ -141,12 +148,12 @@ class LoopOptions:
     deadline: str = "soft"
     max_snapshot_age: int = DEFAULT_MAX_SNAPSHOT_AGE
     snapshot_timeout_s: float = 10.0
-    nonrt: str = "process"
+    nonrt: str | None = None
     paced: bool = True
     duration_s: float | None = None
     switch_interval_s: float | None = None
     resync_s: float = 2e-3
-    spin_s: float = 1e-3
+    spin_s: float | None = None
     rt_timer_slack_ns: int | None = None
     nonrt_delay_s: float = 0.0
     rt_priority: int | None = None
@@ -177,7 +184,7 @@ class LoopOptions:
             )
         if not (self.snapshot_timeout_s > 0 and math.isfinite(self.snapshot_timeout_s)):
             raise LoopError(f"snapshot_timeout_s must be finite and > 0 s, got {self.snapshot_timeout_s}")
-        if self.nonrt not in NONRT_KINDS:
+        if self.nonrt is not None and self.nonrt not in NONRT_KINDS:
             raise LoopError(f"unknown non-RT kind {self.nonrt!r}; kinds are: {', '.join(NONRT_KINDS)}")
         if self.duration_s is not None and not (self.duration_s > 0 and math.isfinite(self.duration_s)):
             raise LoopError(f"duration must be a positive number of seconds or None, got {self.duration_s}")
@@ -185,10 +192,12 @@ class LoopOptions:
             raise LoopError(f"RT timer slack must be 1 ns … 10 ms or None, got {self.rt_timer_slack_ns}")
         if self.switch_interval_s is not None and not self.switch_interval_s > 0:
             raise LoopError(f"switch interval must be > 0 s or None, got {self.switch_interval_s}")
-        if self.switch_interval_s is not None and self.nonrt != "thread":
+        if self.switch_interval_s is not None and self.nonrt not in (None, "thread"):
             raise LoopError("a switch interval only applies to nonrt='thread' (the process route has no GIL")
         for name in ("resync_s", "spin_s", "nonrt_delay_s"):
             value = getattr(self, name)
+            if value is None and name == "spin_s":
+                continue
             if not (value >= 0 and math.isfinite(value)):
                 raise LoopError(f"{name} must be a finite number ≥ 0 s, got {value}")
         if self.rt_priority is not None and not 1 <= self.rt_priority <= 99:
@@ -208,6 +217,31 @@ class LoopOptions:
                 "need status_every ≥ 1 and ring_ticks ≥ status_every, "
                 f"got {self.status_every} and {self.ring_ticks}"
             )
+
+    def for_backend(self, backend: str) -> LoopOptions:
+        """These options with every field left None (:data:`BACKEND_DEFAULTS`) set to ``backend``'s default.
+
+        Raises:
+            LoopError: For a backend without defaults, or options that are invalid once filled in.
+        """
+        defaults = BACKEND_DEFAULTS.get(backend)
+        if defaults is None:
+            known = ", ".join(BACKEND_DEFAULTS)
+            raise LoopError(f"no loop defaults for backend {backend!r}; backends: {known}")
+        filled = {name: value for name, value in defaults.items() if getattr(self, name) is None}
+        if not self.paced:
+            filled.pop("adopt_every", None)  # unpaced: 1 (the loop's own rule)
+        out = replace(self, **filled) if filled else self
+        out.validate()
+        return out
+
+
+#: The loop's defaults that depend on the controller's backend (``LoopOptions`` fields left None), chosen
+#: by ``wbc-studio loop-bench`` (native) and the strategy study of docs/performance.md (Python).
+BACKEND_DEFAULTS: dict[str, dict[str, Any]] = {
+    "native": {"nonrt": "thread", "spin_s": 1e-4, "adopt_every": 1},
+    "python": {"nonrt": "process", "spin_s": 1e-3, "adopt_every": 2},
+}
 
 
 class TickInfo(NamedTuple):

@@ -129,7 +129,11 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
         "--zenoh", type=Path, help="Zenoh settings (JSON5; default: config/zenoh/controller.json5)"
     )
     c.add_argument("--listen", help="endpoint to listen on instead of the file's, e.g. tcp/127.0.0.1:7500")
-    c.add_argument("--rate", type=float, help="state samples per second [Hz], 1-1000 (default: 500)")
+    c.add_argument(
+        "--rate",
+        type=float,
+        help="state samples per second [Hz], 1-1000 (default: 1000 on the native backend, 500 on python)",
+    )
     c.add_argument(
         "--publisher", choices=["rt", "thread"], help="who publishes a sample (default: rt, the RT thread)"
     )

@@ -301,7 +301,7 @@ def test_commands_apply_on_the_rt_side_and_report_outcomes(assembled: tuple[Asse
 
 def test_controller_settings_file_and_flags(tmp_path: Path) -> None:
     settings = load_settings(ROOT / "config" / "controller.toml")
-    assert settings.scenario == "paper-1" and settings.state_rate_hz == 500.0
+    assert settings.scenario == "paper-1" and settings.state_rate_hz is None  # the backend's default
     assert merge(settings, state_rate_hz=1000.0, scenario=None).state_rate_hz == 1000.0
     bad = tmp_path / "bad.toml"
     bad.write_text("state_rate = 5\n")

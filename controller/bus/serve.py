@@ -41,7 +41,10 @@ from controller.runtime.loop_options import (
 from controller.scenarios.source import AssemblySource
 from controller.scenarios.toml_table import read_toml
 
-DEFAULT_STATE_RATE_HZ = 500.0  # [Hz] every 2nd tick
+#: State samples per second by backend [Hz]: every tick on the native core (its encoder takes ~15 µs a sample
+#: in the loop; bus-bench: late ticks 0.017 % off, 0.030 % publishing), every 2nd tick on the Python one
+#: (~100 µs a sample in numpy).
+DEFAULT_STATE_RATE_HZ: dict[str, float] = {"native": 1000.0, "python": 500.0}
 MAX_STATE_RATE_HZ = 1000.0  # [Hz] every tick
 PUBLISHERS = ("rt", "thread")
 
@@ -56,7 +59,8 @@ class ControllerSettings:
         method: Controller method (None: the scenario's).
         decomposition: "cod" or "svd" (None: the scenario's).
         backend: "native" or "python" (None: the scenario's).
-        state_rate_hz: State samples per second [Hz], 1–1000 (rounded to 1000/n).
+        state_rate_hz: State samples per second [Hz], 1–1000 (rounded to 1000/n); None: the backend's
+            (:data:`DEFAULT_STATE_RATE_HZ`).
         zenoh: Zenoh settings file (None: ``config/zenoh/controller.json5``).
         listen: Endpoint to listen on instead of the file's (e.g. ``tcp/127.0.0.1:7500``).
         publisher: Who calls Zenoh's ``put`` for a state sample: "rt" (the RT thread, inside its tick) or
@@ -75,7 +79,7 @@ class ControllerSettings:
     method: str | None = None
     decomposition: str | None = None
     backend: str | None = None
-    state_rate_hz: float = DEFAULT_STATE_RATE_HZ
+    state_rate_hz: float | None = None
     zenoh: Path | None = None
     listen: str | None = None
     publisher: str = "rt"
@@ -95,7 +99,7 @@ class ControllerSettings:
             raise WbcError(f"snapshot timeout must be > 0 s, got {self.snapshot_timeout_s:g}")
         if self.publisher not in PUBLISHERS:
             raise WbcError(f"unknown publisher {self.publisher!r}; publishers are: {', '.join(PUBLISHERS)}")
-        if not 1.0 <= self.state_rate_hz <= MAX_STATE_RATE_HZ:
+        if self.state_rate_hz is not None and not 1.0 <= self.state_rate_hz <= MAX_STATE_RATE_HZ:
             raise WbcError(f"state rate must be 1–{MAX_STATE_RATE_HZ:g} Hz, got {self.state_rate_hz:g}")
 
 
@@ -120,7 +124,7 @@ def load_settings(path: Path) -> ControllerSettings:
         method=table.string("method", "") or None,
         decomposition=table.string("decomposition", "") or None,
         backend=table.string("backend", "") or None,
-        state_rate_hz=table.number("state_rate_hz", d.state_rate_hz, ge=1.0, le=MAX_STATE_RATE_HZ),
+        state_rate_hz=table.optional_number("state_rate_hz", ge=1.0, le=MAX_STATE_RATE_HZ),
         zenoh=(path.parent / zenoh_file) if zenoh_file else None,
         listen=table.string("listen", "") or None,
         publisher=table.string("publisher", d.publisher, PUBLISHERS),
@@ -163,7 +167,8 @@ class ControllerNode:
         asm.targets.clear_motions()  # stand and hold until start_scenario
         state = self.loop.sim.state()
         held = asm.controller.hold_targets(state.q, state.v)
-        self.state_every = max(1, round(1.0 / (settings.state_rate_hz * self.loop.dt)))
+        rate = settings.state_rate_hz or DEFAULT_STATE_RATE_HZ[asm.controller.settings.backend]
+        self.state_every = max(1, round(1.0 / (rate * self.loop.dt)))
         self.state_rate_hz = 1.0 / (self.state_every * self.loop.dt)
         weights = [float(asm.weights.tasks[t.name]) for t in asm.tasks]
         self.live = LiveSettings(weights, asm.weights.contact, catalog(asm, held).methods, asm.method)

@@ -13,6 +13,14 @@ drags) every ~0.5 s for S seconds. Prints:
   target (browser + viser), and from there on. Drags whose goal did not move within 2 s of the last pointer
 move are counted apart.
 
+Both runs also print the cores each part used over the run (``cpu_shares``): the controller, the studio (this
+process: viser, Zenoh, the render loop), Chromium's GPU process (SwiftShader's software WebGL here), its
+renderer, the rest of Chromium and playwright's driver, and everything else.
+
+``--no-canvas`` is a stand-in, named as such, for what a user whose browser renders on a GPU would get: the
+same page with its 3-D canvas hidden (``display: none``: the browser then draws no WebGL), the robot
+standing as with ``--stand`` (nothing can be dragged without the canvas). It is never the real figure.
+
 With ``--stand`` nothing is dragged: the page stays open for S seconds while the robot stands, and the
 run prints (JSON) whether it stood — its CoM height against the height at the start, from the state records,
 and whether a fall was reported — how much slower than real time the controller ran (sim time over wall time
@@ -24,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 import threading
@@ -35,7 +44,7 @@ import numpy as np
 import zenoh
 
 from controller.bus.state_record import decode
-from controller.runtime.machine import LoadMeter
+from controller.runtime.machine import LoadMeter, ProcessUse, cpu_shares, is_controller, processes
 from controller.runtime.slowdown import CAUSES
 from server.app import StudioApp, local_studio
 from server.bridge import client_config
@@ -97,6 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--stand", action="store_true", help="no drags: does the robot stand, and what does the page say"
     )
+    parser.add_argument(
+        "--no-canvas",
+        action="store_true",
+        help="stand-in for a browser with a GPU: the page's 3-D canvas hidden, the robot standing (--stand)",
+    )
     args = parser.parse_args(argv)
     with local_studio() as (app, endpoint), zenoh.open(client_config(endpoint)) as session:
         states = session.declare_subscriber("wbc/comanplus/state", zenoh.handlers.RingChannel(64))
@@ -106,8 +120,12 @@ def main(argv: list[str] | None = None) -> int:
         try:
             with chromium(SMALL_VIEWPORT) as context:
                 page = open_live_page(context, app.url)
-                if args.stand:
-                    print(json.dumps(_stand_run(page, watch, args.seconds), indent=2, ensure_ascii=False))
+                if args.no_canvas:
+                    page.add_style_tag(content=f"{SCENE_CANVAS} {{ display: none !important; }}")
+                if args.stand or args.no_canvas:
+                    figures = _stand_run(page, watch, args.seconds)
+                    figures["stand_in"] = "3-D canvas hidden (not the real figure)" if args.no_canvas else ""
+                    print(json.dumps(figures, indent=2, ensure_ascii=False))
                     return 0
                 result = _drag_run(app, page, watch, args.seconds)
         finally:
@@ -127,6 +145,7 @@ def _stand_run(page: Any, watch: StateWatch, seconds: float) -> dict[str, Any]:
     first = watch.latest()
     meter = LoadMeter()
     meter.start()
+    census = processes()
     t0, said = time.monotonic(), []
     status = page.get_by_text(STATUS_BLOCK).first  # the whole block (the speed line's head is bold)
     while time.monotonic() < t0 + seconds:
@@ -158,7 +177,26 @@ def _stand_run(page: Any, watch: StateWatch, seconds: float) -> dict[str, Any]:
         "page_last_slowed_line": slowed[-1] if slowed else "",
         "page_said_real_time": sum(line.startswith("real time") for line in said),
         "machine_busy_cores": meter.busy_cores,
+        "cores_by_part": cpu_shares(census, processes(), wall, _part),
     }
+
+
+def _part(process: ProcessUse) -> str:
+    """Which part of the measured set-up a process is (``cpu_shares``' groups)."""
+    command = process.command
+    if process.pid == os.getpid():
+        return "studio (this process: viser, Zenoh, render loop)"
+    if is_controller(command):
+        return "controller"
+    if "chromium" in command or "chrome" in command:
+        if "--type=gpu-process" in command:
+            return "chromium GPU process (software WebGL)"
+        if "--type=renderer" in command:
+            return "chromium renderer"
+        return "chromium, the rest"
+    if "playwright" in command:
+        return "playwright driver"
+    return "other"
 
 
 def _drag_run(app: StudioApp, page: Any, watch: StateWatch, seconds: float) -> tuple[Any, ...]:
@@ -176,6 +214,7 @@ def _drag_run(app: StudioApp, page: Any, watch: StateWatch, seconds: float) -> t
     first = watch.latest()
     frames0, t0 = len(app.frame_ms), time.monotonic()
     frame_count0 = app.frames_total
+    census = processes()
     latencies: list[float] = []
     to_server: list[float] = []  # first pointer move → the studio's callback sends the target [ms]
     to_goal: list[float] = []  # that send → the state record shows the new goal [ms]
@@ -216,7 +255,8 @@ def _drag_run(app: StudioApp, page: Any, watch: StateWatch, seconds: float) -> t
     elapsed = time.monotonic() - t0
     frames = app.frames_total - frame_count0
     frame_ms = list(app.frame_ms)[-(len(app.frame_ms) - frames0) :]
-    return first, last, elapsed, frames, frame_ms, latencies, to_server, to_goal, missed
+    shares = cpu_shares(census, processes(), elapsed, _part)
+    return first, last, elapsed, frames, frame_ms, latencies, to_server, to_goal, missed, shares
 
 
 def _report(
@@ -229,13 +269,18 @@ def _report(
     to_server: list[float],
     to_goal: list[float],
     missed: int,
+    shares: dict[str, float],
 ) -> None:
     ticks = int(last["tick"]) - int(first["tick"])
     late = int(last["late_ticks"]) - int(first["late_ticks"])
     per_frame = float(np.median(frame_ms)) if frame_ms else float("nan")
     lat = np.asarray(latencies) if latencies else np.full(1, np.nan)
     print(f"run {elapsed:.1f} s with one browser (headless chromium, SwiftShader), machine shared")
-    print(f"controller late ticks: {late} of {ticks} ({100.0 * late / max(ticks, 1):.2f} %)")
+    rtf = (float(last["t"]) - float(first["t"])) / elapsed
+    print(
+        f"controller late ticks: {late} of {ticks} ({100.0 * late / max(ticks, 1):.2f} %), "
+        f"{rtf:.2f}× real time"
+    )
     print(f"render loop: {frames / elapsed:.1f} Hz, Python time per frame p50 {per_frame:.1f} ms")
     print(
         f"drag -> controller target: {len(latencies)} drags registered ({missed} missed), "
@@ -247,6 +292,7 @@ def _report(
             f"{np.percentile(to_server, 50):.1f} ms, Zenoh + controller + state back p50 "
             f"{np.percentile(to_goal, 50):.1f} ms"
         )
+    print("cores by part: " + ", ".join(f"{name} {cores:.2f}" for name, cores in shares.items()))
 
 
 if __name__ == "__main__":

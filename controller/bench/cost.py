@@ -128,7 +128,7 @@ def interactive_figures(seconds: float, options: LoopOptions) -> tuple[dict[str,
         "real_time_factor": round(status.real_time_factor, 4),
     }
     details = {
-        "options": {k: v for k, v in vars(options).items() if k != "source"}
+        "options": {k: v for k, v in vars(loop.options).items() if k != "source"}  # as run
         | {"scenario": options.source.scenario},
         "rt_policy": loop.rt_policy,
         "tick_ms": _p50_p99(a["tick_ns"]),

@@ -6,6 +6,7 @@ import multiprocessing
 import os
 import platform
 import resource
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -68,12 +69,8 @@ class ProcessUse:
     command: str
 
 
-def running_controllers() -> list[ProcessUse]:
-    """Every live ``wbc-studio controller`` process of this machine (Linux ``/proc``; elsewhere none).
-
-    Twice a controller orphaned by a killed studio ran on, busy-waiting at nice −20, and starved every run
-    beside it for half an hour; the test suite names them in its header.
-    """
+def processes() -> list[ProcessUse]:
+    """Every live process of this machine (Linux ``/proc``; elsewhere none), by pid; zombies left out."""
     found = []
     tick = os.sysconf("SC_CLK_TCK")
     try:
@@ -87,19 +84,47 @@ def running_controllers() -> list[ProcessUse]:
             stat = _stat_fields(entry.name)
         except OSError:
             continue
-        words = [a.decode(errors="replace") for a in argv if a]
-        if stat[0] == "Z" or "controller" not in words:
-            continue
-        launcher = words[: words.index("controller")]  # python -m controller.cli, or the console script
-        program = Path(launcher[0]).name if launcher else ""
-        if not program.startswith(("python", "wbc-studio")):
-            continue  # e.g. `timeout 60 python -m controller.cli controller`: its python child is counted
-        if not any(w == "controller.cli" or w.endswith("wbc-studio") for w in launcher):
+        if stat[0] == "Z":
             continue
         cpu = (int(stat[11]) + int(stat[12])) / tick
         age = uptime - int(stat[19]) / tick
-        found.append(ProcessUse(int(entry.name), age, cpu, " ".join(words)))
+        command = " ".join(a.decode(errors="replace") for a in argv if a)
+        found.append(ProcessUse(int(entry.name), age, cpu, command))
     return sorted(found, key=lambda p: p.pid)
+
+
+def is_controller(command: str) -> bool:
+    """A ``wbc-studio controller`` command line: ``python -m controller.cli controller …`` or the console
+    script, started by Python or as the script itself (``timeout 60 python -m …``: its python child is)."""
+    words = command.split()
+    if not words or not Path(words[0]).name.startswith(("python", "wbc-studio")):
+        return False
+    for i, word in enumerate(words):
+        if word == "controller.cli" or Path(word).name == "wbc-studio":
+            return words[i + 1 : i + 2] == ["controller"]  # the subcommand right after the program
+    return False
+
+
+def running_controllers() -> list[ProcessUse]:
+    """Every live ``wbc-studio controller`` process of this machine (Linux ``/proc``; elsewhere none).
+
+    Twice a controller orphaned by a killed studio ran on, busy-waiting at nice −20, and starved every run
+    beside it for half an hour; the test suite names them in its header.
+    """
+    return [p for p in processes() if is_controller(p.command)]
+
+
+def cpu_shares(
+    before: list[ProcessUse], after: list[ProcessUse], wall_s: float, group: Callable[[ProcessUse], str]
+) -> dict[str, float]:
+    """Cores each group of processes used between two :func:`processes` readings ``wall_s`` apart
+    [cores], largest first; a process that started in between counts from zero."""
+    start = {p.pid: p.cpu_s for p in before}
+    out: dict[str, float] = {}
+    for p in after:
+        name = group(p)
+        out[name] = out.get(name, 0.0) + (p.cpu_s - start.get(p.pid, 0.0)) / wall_s
+    return dict(sorted(((k, round(v, 3)) for k, v in out.items()), key=lambda kv: -kv[1]))
 
 
 def _jiffies() -> tuple[int, int, int]:

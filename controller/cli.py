@@ -11,6 +11,7 @@ loops), ``compare`` (one scenario with several methods, overlay figures and a ta
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import sys
 from pathlib import Path
 
@@ -150,7 +151,8 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
     c.add_argument(
         "--rt-priority",
         type=int,
-        help="SCHED_FIFO priority of the RT thread, 1-99 (default: none: nice -20)",
+        help="SCHED_FIFO priority of the RT thread, 1-99, 0: none (default: 50 and the non-RT thread 49 on "
+        "the native backend where the OS allows it; none on python; nice -20 on both)",
     )
     c.add_argument(
         "--no-spin",
@@ -160,6 +162,18 @@ def _controller_parser(sub: argparse._SubParsersAction) -> None:
     )
     c.add_argument(
         "--nonrt-nice", type=int, help="nice value of the non-RT worker, -20..19 (below 0 needs CAP_SYS_NICE)"
+    )
+    c.add_argument(
+        "--nonrt-delay",
+        type=float,
+        default=0.0,
+        help="studies: sleep this long after each snapshot [s], to emulate a slower non-RT computer",
+    )
+    c.add_argument(
+        "--nonrt-priority",
+        type=int,
+        help="SCHED_FIFO priority of the non-RT thread, 1-99, 0: none (default: 49 on the native backend "
+        "where the OS allows it)",
     )
     _deadline_arguments(c)
 
@@ -186,14 +200,16 @@ def _controller(args: argparse.Namespace) -> int:
         max_snapshot_age=args.max_snapshot_age,
     )
     defaults = LoopOptions()
-    fifo = args.rt_priority is not None and args.rt_priority > 0
+    fifo = args.rt_priority is not None and args.rt_priority > 0  # asked for: a FIFO thread must sleep
     options = LoopOptions(
         nonrt=args.nonrt,  # None: the backend's (LoopOptions.for_backend)
         duration_s=args.duration,
-        rt_priority=args.rt_priority if fifo else None,
+        rt_priority=args.rt_priority,  # None: the backend's (LoopOptions.for_backend)
         # a SCHED_FIFO thread must sleep: the kernel throttles RT threads that busy-wait at 95 % of a CPU
         spin_s=0.0 if fifo or args.no_spin else None,
         nonrt_nice=defaults.nonrt_nice if args.nonrt_nice is None else args.nonrt_nice,
+        nonrt_priority=args.nonrt_priority,  # None: the backend's
+        nonrt_delay_s=args.nonrt_delay,
     )
     return run(settings, options, lambda line: print(line, flush=True))
 
@@ -498,6 +514,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "controller":
             from controller.runtime import sigterm
 
+            try:  # a crash prints every thread's stack to stderr (the controller's log)
+                faulthandler.enable()
+            except (OSError, ValueError):  # a stderr without a file descriptor (captured, in tests)
+                pass
             sigterm.hold()  # a clean stop from here on, also during the imports (runtime/sigterm.py)
             sigterm.stop_with_parent()  # spawned by the studio: stop when it dies, even by SIGKILL
             try:

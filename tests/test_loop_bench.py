@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import threading
 from pathlib import Path
 
 import pytest
@@ -11,13 +13,16 @@ from controller.bench import loop_bench
 from controller.errors import WbcError
 from controller.runtime.control_loop import ControlLoop
 from controller.runtime.loop_options import BACKEND_DEFAULTS, LoopError, LoopOptions
+from controller.runtime.scheduling import prioritise
 from controller.scenarios.source import AssemblySource
 
 
 def test_the_backend_fills_in_what_was_left_open_and_nothing_else() -> None:
     native, python = LoopOptions().for_backend("native"), LoopOptions().for_backend("python")
     assert (native.nonrt, native.spin_s, native.adopt_every) == ("thread", 1e-4, 1)
+    assert (native.rt_priority, native.nonrt_priority) == (50, 49)  # SCHED_FIFO where the OS allows it
     assert (python.nonrt, python.spin_s, python.adopt_every) == ("process", 1e-3, 2)
+    assert (python.rt_priority, python.nonrt_priority) == (0, 0)
     given = LoopOptions(nonrt="process", spin_s=0.0, adopt_every=3).for_backend("native")
     assert (given.nonrt, given.spin_s, given.adopt_every) == ("process", 0.0, 3)
     unpaced = LoopOptions(paced=False).for_backend("native")
@@ -57,3 +62,25 @@ def test_loop_bench_writes_each_variant_per_round_and_the_medians(tmp_path: Path
     assert run["ticks"] > 1000 and 0.0 <= run["late_fraction"] <= 1.0
     assert run["own_cores"] > 0.05  # the loop ran, and was metered
     assert run["age_ticks_p99"] >= 0 and len(lines) == 1
+
+
+def test_a_refused_fifo_priority_still_leaves_the_nice_value() -> None:
+    """``prioritise`` is best effort part by part: priority 100 is no SCHED_FIFO priority (refused, said),
+    while nice 5 (raising it needs no privilege) is applied to that thread alone."""
+    seen: dict[str, tuple[str, str] | int] = {}
+
+    def in_thread() -> None:
+        tid = threading.get_native_id()
+        seen["result"] = prioritise(tid, 100, 5)
+        seen["nice"] = os.getpriority(os.PRIO_PROCESS, tid)
+
+    thread = threading.Thread(target=in_thread)
+    thread.start()
+    thread.join()
+    result = seen["result"]
+    assert isinstance(result, tuple)
+    policy, error = result
+    assert policy.startswith("nice 5 (refused SCHED_FIFO 100")
+    assert error.startswith("cannot set SCHED_FIFO 100")
+    assert seen["nice"] == 5
+    assert prioritise(threading.get_native_id(), None, 0) == ("normal", "")

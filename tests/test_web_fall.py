@@ -129,7 +129,8 @@ def test_a_fall_shows_its_banner_freezes_the_plots_and_reset_brings_the_robot_ba
 
 def test_the_status_block_says_the_controller_is_slowed_down_and_why(browser: Any) -> None:
     with (
-        spawned("--max-snapshot-age", "0") as endpoint,
+        # a non-RT side 2 ms slower per snapshot: the soft deadline then slows the robot down on any machine
+        spawned("--max-snapshot-age", "0", "--nonrt-delay", "0.002") as endpoint,
         probe_of(endpoint) as probe,
         connected_studio(endpoint) as app,
     ):

@@ -125,6 +125,10 @@ class ControlLoop:
         assert thread is not None and thread.native_id is not None and nonrt is not None
         self._rt_policy, error = prioritise(thread.native_id, o.rt_priority, o.rt_nice)
         nonrt_notes = [nonrt.nice_note or (f"nice {o.nonrt_nice}" if o.nonrt_nice else "")]
+        if o.nonrt_priority:
+            fifo, nonrt_error = prioritise(nonrt.native_id, o.nonrt_priority, 0)
+            nonrt_notes.insert(0, fifo)
+            error = error or nonrt_error
         if o.pin_cpus:
             split = split_cpus()
             if split is None:
@@ -137,7 +141,7 @@ class ControlLoop:
         if error and o.require_priority:
             self.stop()
             raise LoopError(
-                f"{error}; run without rt_priority/rt_nice, with require_priority=False, "
+                f"{error}; run with rt_priority/nonrt_priority 0 and rt_nice 0, with require_priority=False, "
                 "or grant CAP_SYS_NICE"
             )
 

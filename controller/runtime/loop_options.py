@@ -99,8 +99,10 @@ class LoopOptions:
             50 µs — measured, 1 ns gave a modest, noisy gain alone and takes ~12 % more of a CPU from
             everything else, a browser included (docs/performance.md, item 10).
         nonrt_delay_s: Extra sleep after each snapshot computation [s], to emulate a slower non-RT side.
-        rt_priority: SCHED_FIFO priority of the RT thread (1–99; Linux, needs CAP_SYS_NICE); None keeps
-            the normal time-sharing policy.
+        rt_priority: SCHED_FIFO priority of the RT thread (1–99; Linux, needs CAP_SYS_NICE; best effort
+            unless ``require_priority``: refused, the thread keeps ``rt_nice``); 0: time-sharing; None:
+            the backend's (:data:`BACKEND_DEFAULTS`). A FIFO thread must not busy-wait through its slack
+            (the kernel throttles RT threads at 95 % of a CPU): the native default spins 0.1 ms a tick.
         rt_nice: Nice value of the RT thread (−20…0; below 0 needs CAP_SYS_NICE): a time-sharing
             alternative to ``rt_priority`` that the kernel's RT throttling does not stall.
         require_priority: If the OS refuses ``rt_priority``/``rt_nice``: True raises, False runs at normal
@@ -110,6 +112,10 @@ class LoopOptions:
         nonrt_nice: Nice value of the non-RT thread or process (−20…19): > 0 lets the RT thread win a
             core it shares with the non-RT side; < 0 (needs CAP_SYS_NICE) lets the non-RT side win against
             other programs.
+        nonrt_priority: SCHED_FIFO priority of the non-RT thread or process (1–99, below ``rt_priority``
+            so that the RT thread wins; best effort as ``rt_priority``); 0: time-sharing; None: the
+            backend's. With the soft deadline every tick waits for the non-RT side, so its wake-up latency
+            beside other programs is the loop's (docs/performance.md, "The live loop on the native core").
         adopt_lateness_s: Take a newer snapshot only on ticks that start at most this late [s]: a new
             snapshot costs the QP a full matrix update (~0.08 ms in the paced loop), so a tick that is
             already behind keeps the current one and catches up. None: always take the newest.
@@ -161,6 +167,7 @@ class LoopOptions:
     require_priority: bool = False
     pin_cpus: bool = False
     nonrt_nice: int = 0
+    nonrt_priority: int | None = None
     adopt_lateness_s: float | None = 2e-4
     prefetch: bool = True
     fetch_while_waiting: bool = False
@@ -200,8 +207,10 @@ class LoopOptions:
                 continue
             if not (value >= 0 and math.isfinite(value)):
                 raise LoopError(f"{name} must be a finite number ≥ 0 s, got {value}")
-        if self.rt_priority is not None and not 1 <= self.rt_priority <= 99:
-            raise LoopError(f"rt_priority must be 1–99 (SCHED_FIFO) or None, got {self.rt_priority}")
+        for name in ("rt_priority", "nonrt_priority"):
+            value = getattr(self, name)
+            if value is not None and not 0 <= value <= 99:
+                raise LoopError(f"{name} must be 1–99 (SCHED_FIFO), 0 (time-sharing) or None, got {value}")
         if not -20 <= self.rt_nice <= 0:
             raise LoopError(f"rt_nice must be −20…0, got {self.rt_nice}")
         if self.adopt_lateness_s is not None and not self.adopt_lateness_s >= 0:
@@ -239,8 +248,8 @@ class LoopOptions:
 #: The loop's defaults that depend on the controller's backend (``LoopOptions`` fields left None), chosen
 #: by ``wbc-studio loop-bench`` (native) and the strategy study of docs/performance.md (Python).
 BACKEND_DEFAULTS: dict[str, dict[str, Any]] = {
-    "native": {"nonrt": "thread", "spin_s": 1e-4, "adopt_every": 1},
-    "python": {"nonrt": "process", "spin_s": 1e-3, "adopt_every": 2},
+    "native": {"nonrt": "thread", "spin_s": 1e-4, "adopt_every": 1, "rt_priority": 50, "nonrt_priority": 49},
+    "python": {"nonrt": "process", "spin_s": 1e-3, "adopt_every": 2, "rt_priority": 0, "nonrt_priority": 0},
 }
 
 

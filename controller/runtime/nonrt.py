@@ -70,6 +70,7 @@ class NonRtThread:
         self._snapshot: Latest[DynamicsSnapshot] = Latest(first)
         self._failure: Latest[str] = Latest("")
         self._published = threading.Event()  # set after every publish (wait_for blocks on it)
+        self._posted = threading.Event()  # set by every post_state (the loop blocks on it)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -84,10 +85,14 @@ class NonRtThread:
         last: object = None
         try:
             while not self._stop.is_set():
+                # blocks off the CPU, the GIL released, until the RT side posts (no polling: each look at
+                # the state would take the GIL from the RT thread, ~10⁴ times a second)
+                if not self._posted.wait(CHECK_EVERY_S):
+                    continue
+                self._posted.clear()  # before the read: a post after it sets the event again
                 posted = self._state.read()
                 if posted is last:  # every post is a new tuple: a state re-posted for the same tick (after
-                    time.sleep(IDLE_POLL_S)  # a command moved the sim) is computed again
-                    continue
+                    continue  # a command moved the sim) is computed again
                 tick, q = posted
                 snap = self._compute(q, tick)
                 if self._delay_s > 0 and self._stop.wait(self._delay_s):
@@ -110,6 +115,7 @@ class NonRtThread:
         ``method`` is ignored: the thread shares the controller, whose snapshot follows its active method.
         """
         self._state.publish((tick, q))
+        self._posted.set()
 
     def latest(self) -> DynamicsSnapshot:
         """RT side: the newest snapshot (never blocks)."""
@@ -150,6 +156,7 @@ class NonRtThread:
     def stop(self) -> None:
         """Stop and join the thread (idempotent)."""
         self._stop.set()
+        self._posted.set()
         if self._thread is not None:
             self._thread.join(timeout=10.0)
             self._thread = None

@@ -25,24 +25,31 @@ def renice(tid: int, nice: int) -> str:
 
 
 def prioritise(tid: int, fifo: int | None, nice: int) -> tuple[str, str]:
-    """SCHED_FIFO priority ``fifo`` (1–99) and/or ``nice`` for thread ``tid``.
+    """SCHED_FIFO priority ``fifo`` (1–99; None or 0: none) and/or ``nice`` for thread ``tid``, each on its
+    own: a refused FIFO still leaves the nice value.
 
     Returns:
         (policy obtained, error text or "").
     """
-    wanted = ", ".join(
-        ([f"SCHED_FIFO {fifo}"] if fifo is not None else []) + ([f"nice {nice}"] if nice else [])
-    )
-    if not wanted:
-        return "normal", ""
-    try:
-        if fifo is not None:
+    obtained: list[str] = []
+    refused: list[str] = []
+    if fifo:
+        try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(fifo))
-        if nice:
+            obtained.append(f"SCHED_FIFO {fifo}")
+        except (AttributeError, OSError) as exc:
+            refused.append(f"SCHED_FIFO {fifo}: {exc}")
+    if nice:
+        try:
             os.setpriority(os.PRIO_PROCESS, tid, nice)
-    except (AttributeError, OSError) as exc:
-        return f"normal (refused {wanted}: {exc})", f"cannot set {wanted}: {exc}"
-    return wanted, ""
+            obtained.append(f"nice {nice}")
+        except (AttributeError, OSError) as exc:
+            refused.append(f"nice {nice}: {exc}")
+    policy = ", ".join(obtained) or "normal"
+    if refused:
+        why = "; ".join(refused)
+        return f"{policy} (refused {why})", f"cannot set {why}"
+    return policy, ""
 
 
 def split_cpus() -> tuple[set[int], set[int]] | None:

@@ -3,9 +3,10 @@
 Bare ``wbc-studio`` runs the studio: the controller (spawned) and the web page (``server/cli_studio.py``).
 Subcommands: ``headless`` (a scenario without a browser), ``controller`` (sim + control paced at 1 kHz as a
 Zenoh peer until Ctrl-C, a status line per second), ``server`` (the web page alone, a client of a running
-controller), ``send``, ``echo`` and ``probe`` (clients of a running controller), ``bench`` (the
-computation-cost benchmark), ``bus-bench`` and ``load-bench`` (the controller publishing, and beside busy
-loops), ``compare`` (one scenario with several methods, overlay figures and a table).
+controller), ``send``, ``echo`` and ``probe`` (clients of a running controller), and the measurements of
+``controller/bench/commands.py``: ``bench`` (the computation-cost benchmark), ``bus-bench``, ``load-bench``,
+``encode-bench`` and ``loop-bench`` (the controller publishing, beside busy loops, its state encoder, its
+pacing and carriers), ``compare`` (one scenario with several methods, overlay figures and a table).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import faulthandler
 import sys
 from pathlib import Path
 
+from controller.bench import commands as bench_commands
 from controller.errors import WbcError
 
 #: ``--method`` values (``controller.scenarios.assembly.METHODS_AVAILABLE``; spelled out here to keep
@@ -66,40 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     _deadline_arguments(h, "with --async: ")
     _controller_parser(sub)
     _client_parsers(sub)
-    b = sub.add_parser("bench", help="computation-cost benchmark (paper IV-D, Fig. 14): DIR/bench.json + PNG")
-    b.add_argument("--out", type=Path, required=True, help="output directory")
-    b.add_argument("--quick", action="store_true", help="short run (~20 s): fewer ticks, 5 s interactive")
-    b.add_argument(
-        "--method", choices=_METHODS, default="proposed", help=_METHOD_HELP + "; Table 3 times all of them"
-    )
-    b.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
-    lb = sub.add_parser(
-        "load-bench",
-        help="scenario #1's CoM move beside busy loops, per snapshot-age bound, vs lock-step (JSON)",
-    )
-    lb.add_argument("--out", type=Path, required=True, help="output directory")
-    lb.add_argument(
-        "--runs",
-        default="1,3,5,10",
-        help="comma-separated max snapshot ages [ticks], or 'hard' for the hard deadline (default: 1,3,5,10)",
-    )
-    lb.add_argument("--stand", type=float, default=30.0, help="wall time standing before the move [s]")
-    lb.add_argument("--busy", type=int, default=2, help="busy-looping processes beside the controller")
-    lb.add_argument("--repeat", type=int, default=1, help="rounds over --runs (alternated)")
-    from controller.bench import loop_bench
-
-    loop_bench.add_parser(sub)
-    m = sub.add_parser("compare", help="one scenario with several methods: overlay figures and a table")
-    m.add_argument("--scenario", required=True, help="scenario name or path")
-    m.add_argument(
-        "--methods", default="proposed,qp,hqp", help="comma-separated methods (default: proposed,qp,hqp)"
-    )
-    m.add_argument("--weights", help="weight set for every method (default: each method's own)")
-    m.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
-    m.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
-    m.add_argument(
-        "--out", type=Path, default=Path("runs/compare"), help="output directory (default: runs/compare)"
-    )
+    bench_commands.add_parsers(sub, _METHODS, _METHOD_HELP, _BACKENDS, _BACKEND_HELP)
     return p
 
 
@@ -230,23 +199,6 @@ def _client_parsers(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--out", type=Path, required=True, help="output directory")
     r.add_argument("--listen-time", type=float, default=5.0, help="how long to count state samples [s]")
     common(r)
-    bb = sub.add_parser(
-        "bus-bench", help="late ticks with the state published vs not, one run: bus_bench.json"
-    )
-    bb.add_argument("--out", type=Path, required=True, help="output directory")
-    bb.add_argument("--rate", type=float, default=1000.0, help="state rate while publishing [Hz]")
-    bb.add_argument("--window", type=float, default=5.0, help="seconds per on/off window [s]")
-    bb.add_argument("--windows", type=int, default=12, help="number of windows (off, on, off, …)")
-    bb.add_argument("--listen", help="endpoint (default: a free loopback port)")
-    bb.add_argument("--publisher", choices=["rt", "thread"], default="rt", help="who publishes (default: rt)")
-    bb.add_argument("--backend", choices=_BACKENDS, help=_BACKEND_HELP)
-    eb = sub.add_parser(
-        "encode-bench",
-        help="the state encoder's time per sample, native and Python side by side: encode_bench.json",
-    )
-    eb.add_argument("--out", type=Path, required=True, help="output directory")
-    eb.add_argument("--scenario", default="paper-1", help="scenario name or file (default: paper-1)")
-    eb.add_argument("--ticks", type=int, default=4000, help="lock-step ticks to encode (default: 4000)")
     e = sub.add_parser("echo", help="print the controller's state at a readable rate")
     e.add_argument(
         "--fields", default="", help="comma-separated field names or parts of names (e.g. com,cop)"
@@ -306,78 +258,6 @@ def _probe(args: argparse.Namespace) -> int:
     return 0 if result["bad_input_rejected"] else 1
 
 
-def _bus_bench(args: argparse.Namespace) -> int:
-    import zenoh
-
-    from controller.bench.bus_bench import run_bus_bench
-
-    zenoh.init_log_from_env_or("error")
-    from controller.bus.zenoh_config import free_endpoint
-
-    endpoint = args.listen or free_endpoint()
-    result = run_bus_bench(
-        args.out,
-        endpoint,
-        args.rate,
-        args.window,
-        args.windows,
-        lambda m: print(f"bus-bench: {m}", flush=True),
-        args.publisher,
-        args.backend,
-    )
-    off, on = result["publishing_off"]["late_fraction"], result["publishing_on"]["late_fraction"]
-    cost, foreign = result["encode_and_publish_us_mean"], result["machine"]["foreign_cores"]
-    print(
-        f"late ticks: {100 * off:.3f} % without publishing, {100 * on:.3f} % publishing at "
-        f"{result['rate_hz']:.0f} Hz ({cost:.0f} µs per sample, {result['samples_received']} of "
-        f"{result['samples_published']} received); other processes used {foreign:.2f} cores; "
-        f"wrote {args.out}/bus_bench.json"
-    )
-    return 0
-
-
-def _load_bench(args: argparse.Namespace) -> int:
-    import zenoh
-
-    from controller.bench.load import run_load_bench
-
-    zenoh.init_log_from_env_or("error")
-    runs = [r.strip() for r in args.runs.split(",") if r.strip()]
-    for r in runs:
-        if r != "hard" and not r.isdigit():
-            raise WbcError(f"--runs: {r!r} is neither a snapshot age in ticks nor 'hard'")
-    result = run_load_bench(
-        args.out, runs, args.stand, args.busy, args.repeat, lambda m: print(f"load-bench: {m}", flush=True)
-    )
-    ref = result["lockstep"]
-    print(
-        f"lock-step: CoM error mean {ref['com_error_mm']['mean']:.4f} max {ref['com_error_mm']['max']:.4f} mm"
-    )
-    for run in result["runs"]:
-        print(
-            f"{' '.join(run['extra_arguments']):24s} rtf {run['rtf']['measured']:.3f}  "
-            f"age max {run['age_ticks']['max']}  falls {run['events']['fell']}  "
-            f"CoM error mean {run['com_error_mm']['mean']:.4f} max {run['com_error_mm']['max']:.4f} mm  "
-            f"bounds passed beyond lock-step: {'; '.join(run['passed_beyond_lockstep']) or 'none'}"
-        )
-    print(f"wrote {args.out}/load_bench.json")
-    return 0
-
-
-def _encode_bench(args: argparse.Namespace) -> int:
-    from controller.bench.encode_bench import run_encode_bench
-
-    result = run_encode_bench(args.out, args.scenario, args.ticks)
-    native, python = result["native"], result["python"]
-    print(
-        f"state encoder per sample, {result['ticks']} ticks of {result['scenario']}: native p50 "
-        f"{native['p50_us']:.1f} µs (mean {native['mean_us']:.1f}), python p50 {python['p50_us']:.1f} µs "
-        f"(mean {python['mean_us']:.1f}); other processes used {result['machine']['foreign_cores']:.2f} "
-        f"cores; wrote {args.out}/encode_bench.json"
-    )
-    return 0
-
-
 def _echo(args: argparse.Namespace) -> int:
     import zenoh
 
@@ -394,60 +274,6 @@ def _echo(args: argparse.Namespace) -> int:
         return 0
     finally:
         session.close()
-
-
-def _bench(args: argparse.Namespace) -> int:
-    from controller.bench.cost import FULL, QUICK, run_bench, write_bench
-
-    def progress(message: str) -> None:
-        print(f"bench: {message}", file=sys.stderr, flush=True)
-
-    bench, details = run_bench(
-        QUICK if args.quick else FULL, progress=progress, method=args.method, backend=args.backend
-    )
-    for path in write_bench(args.out, bench, details):
-        print(f"  wrote {path}")
-    rt, nonrt = bench["rt_ms"]["by_contacts"]["3"], bench["nonrt_ms"]["by_contacts"]["3"]
-    cod, inter = bench["cod_vs_svd"], bench["interactive"]
-    backend = bench["backend"]
-    print(f"RT, paper-1 tasks, 3 contacts ({backend}): p50 {rt['p50']:.3f} ms, p99 {rt['p99']:.3f} ms")
-    print(
-        f"non-RT, paper-1 tasks, 3 contacts ({backend}): p50 {nonrt['p50']:.3f} ms, p99 {nonrt['p99']:.3f} ms"
-    )
-    if "python" in bench:
-        py, ratio = bench["python"], bench["native_vs_python"]
-        py_rt, py_nonrt = py["rt_ms"]["by_contacts"]["3"], py["nonrt_ms"]["by_contacts"]["3"]
-        print(
-            f"the same on the Python backend, side by side: RT p50 {py_rt['p50']:.3f} ms, non-RT p50 "
-            f"{py_nonrt['p50']:.3f} ms (native {ratio['rt_p50_ratio']:.1f}× and "
-            f"{ratio['nonrt_p50_ratio']:.1f}× faster)"
-        )
-    print(
-        f"COD vs SVD (SVD time / COD time): W {cod['w_ratio']:.2f}x, "
-        f"whole snapshot {cod['snapshot_ratio']:.2f}x"
-    )
-    print(
-        f"interactive {inter['duration_s']:g} s: {100 * inter['late_fraction']:.3f} % late, "
-        f"real-time factor {inter['real_time_factor']:.3f}, snapshot age p99 {inter['age_ticks_p99']:g} ticks"
-    )
-    return 0
-
-
-def _compare(args: argparse.Namespace) -> int:
-    from controller.bench.compare import parse_methods, run_all, write_compare
-    from controller.runtime.headless import RunOptions
-
-    methods = parse_methods(args.methods)
-    options = RunOptions(
-        scenario=args.scenario, weights=args.weights, duration=args.duration, backend=args.backend
-    )
-    results = run_all(
-        options, methods, progress=lambda m: print(f"compare: {m}", file=sys.stderr, flush=True)
-    )
-    for path in write_compare(results, args.out):
-        print(f"  wrote {path}")
-    print((args.out / "compare.md").read_text())
-    return 1 if any(r.summary["fell"] for r in results.values()) else 0
 
 
 def _headless(args: argparse.Namespace) -> int:
@@ -527,26 +353,14 @@ def main(argv: list[str] | None = None) -> int:
                 return 0
             finally:
                 sigterm.release()
-        if args.command == "bench":
-            return _bench(args)
-        if args.command == "compare":
-            return _compare(args)
         if args.command == "send":
             return _send(args)
         if args.command == "echo":
             return _echo(args)
         if args.command == "probe":
             return _probe(args)
-        if args.command == "bus-bench":
-            return _bus_bench(args)
-        if args.command == "load-bench":
-            return _load_bench(args)
-        if args.command == "encode-bench":
-            return _encode_bench(args)
-        if args.command == "loop-bench":
-            from controller.bench import loop_bench
-
-            return loop_bench.main(args)
+        if args.command in bench_commands.COMMANDS:
+            return bench_commands.run(args)
         if args.command == "server":
             from server.cli_studio import run_server
 

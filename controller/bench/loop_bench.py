@@ -24,10 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from controller.bench.cost import interactive_figures
 from controller.errors import WbcError
-from controller.runtime.loop_options import NONRT_KINDS, LoopOptions
-from controller.scenarios.source import AssemblySource
 
 #: Pacings by name: the busy-wait before each due time [s] (the period or more: never sleep).
 PACINGS: dict[str, float] = {"spin": 1e-3, "sleep-200us": 2e-4, "sleep-100us": 1e-4}
@@ -58,6 +55,8 @@ def parse_variants(text: str) -> tuple[Variant, ...]:
     Raises:
         WbcError: For an unknown pacing or carrier or a bad N (the message says what is allowed).
     """
+    from controller.runtime.loop_options import NONRT_KINDS  # here: the CLI's start-up stays light
+
     out: list[Variant] = []
     for item in filter(None, (part.strip() for part in text.split(","))):
         parts = item.split("/")
@@ -88,6 +87,10 @@ def run_loop_bench(
     progress: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Run every variant ``rounds`` times, alternated; write and return ``DIR/loop_bench.json``'s object."""
+    from controller.bench.cost import interactive_figures
+    from controller.runtime.loop_options import LoopOptions
+    from controller.scenarios.source import AssemblySource
+
     if seconds <= 1.0 or rounds < 1:
         raise WbcError(f"loop-bench needs --seconds > 1 and --rounds ≥ 1, got {seconds:g} and {rounds}")
     source = AssemblySource(scenario=scenario, backend=backend)
@@ -151,9 +154,7 @@ def add_parser(sub: Any) -> None:
         default=DEFAULT_VARIANTS,
         help="comma-separated pacing/carrier[/N], pacings "
         + ", ".join(PACINGS)
-        + "; carriers "
-        + ", ".join(NONRT_KINDS)
-        + "; N: adopt a snapshot at most every N ticks",
+        + "; carriers process, thread; N: adopt a snapshot at most every N ticks",
     )
     p.add_argument("--backend", choices=("native", "python"), help="controller backend (default: scenario's)")
 

@@ -9,6 +9,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -85,3 +89,20 @@ def test_cli_controller_prints_a_status_line_and_stops(capsys: pytest.CaptureFix
     out = capsys.readouterr().out
     assert "controller: paper-1 (wbc/comanplus) at 1000 Hz" in out and endpoint in out
     assert " Hz  late " in out and "stopped after 1200 ticks" in out
+
+
+@pytest.mark.skipif(shutil.which("setpriv") is None or os.geteuid() != 0, reason="needs root and setpriv")
+def test_a_controller_refused_its_priorities_runs_time_shared_and_says_so() -> None:
+    """Without CAP_SYS_NICE (dropped here with util-linux's setpriv, as a user without it would run) the
+    native defaults' SCHED_FIFO and nice −20 are refused: the controller still runs its 1 kHz loop, time-
+    shared, and its first line names what it was refused."""
+    from controller.bus.zenoh_config import free_endpoint
+
+    endpoint = free_endpoint()
+    command = ["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice", sys.executable, "-m"]
+    command += ["controller.cli", "controller", "--duration", "1.0", "--listen", endpoint]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[1])
+    assert done.returncode == 0, done.stderr[-2000:]
+    first = done.stdout.splitlines()[0]
+    assert "RT thread: normal (refused SCHED_FIFO 50: " in first and "nice -20: " in first, first
+    assert "stopped after 1000 ticks" in done.stdout

@@ -100,9 +100,10 @@ class LoopOptions:
             everything else, a browser included (docs/performance.md, item 10).
         nonrt_delay_s: Extra sleep after each snapshot computation [s], to emulate a slower non-RT side.
         rt_priority: SCHED_FIFO priority of the RT thread (1–99; Linux, needs CAP_SYS_NICE; best effort
-            unless ``require_priority``: refused, the thread keeps ``rt_nice``); 0: time-sharing; None:
-            the backend's (:data:`BACKEND_DEFAULTS`). A FIFO thread must not busy-wait through its slack
-            (the kernel throttles RT threads at 95 % of a CPU): the native default spins 0.1 ms a tick.
+            unless ``require_priority``: refused, the thread still gets ``rt_nice`` if that is allowed); 0:
+            time-sharing; None: the backend's (:data:`BACKEND_DEFAULTS`). A FIFO thread must not busy-wait
+            through its slack (the kernel throttles RT threads at 95 % of a CPU): the native default spins
+            0.1 ms a tick.
         rt_nice: Nice value of the RT thread (−20…0; below 0 needs CAP_SYS_NICE): a time-sharing
             alternative to ``rt_priority`` that the kernel's RT throttling does not stall.
         require_priority: If the OS refuses ``rt_priority``/``rt_nice``: True raises, False runs at normal

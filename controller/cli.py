@@ -169,7 +169,7 @@ def _controller(args: argparse.Namespace) -> int:
         max_snapshot_age=args.max_snapshot_age,
     )
     defaults = LoopOptions()
-    fifo = args.rt_priority is not None and args.rt_priority > 0  # asked for: a FIFO thread must sleep
+    fifo = args.rt_priority is not None and args.rt_priority > 0
     options = LoopOptions(
         nonrt=args.nonrt,  # None: the backend's (LoopOptions.for_backend)
         duration_s=args.duration,

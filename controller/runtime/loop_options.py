@@ -54,21 +54,22 @@ class LoopError(WbcError):
 class LoopOptions:
     """How to run the two-sided loop (validated by :meth:`validate`).
 
-    The defaults are the measured best on this 2-core VM (docs/performance.md), and three of them depend on
+    The defaults are the measured best on this 2-core VM (docs/performance.md), and five of them depend on
     the backend (:data:`BACKEND_DEFAULTS`, filled in by :meth:`for_backend` when the loop is built). On the
     native core (a tick ~0.06 ms, a snapshot ~0.2 ms, the GIL released inside both) the non-RT side is a
-    thread of this process, the RT thread sleeps to 0.1 ms before each due time and then spins, and every
-    tick adopts the newest snapshot: ``wbc-studio loop-bench``, alternated 12 s runs of paper-1 at the hard
-    deadline, gave 0–0.017 % late ticks, RTF 1.000, snapshot age p99 1 tick and 0.50 of a core for the
-    controller, against 0.096 % late, age p99 44 and 0.76 of a core for the worker process with the
-    busy-wait. On the Python backend a thread shares the GIL with the tick (49–98 % late), so the non-RT
+    thread of this process, the RT thread sleeps to 0.1 ms before each due time and then spins, every tick
+    adopts the newest snapshot, and both threads run at SCHED_FIFO where the OS allows it (RT 50, non-RT
+    49): ``wbc-studio loop-bench``, alternated 12 s runs of paper-1 at the hard deadline, gave 0–0.017 %
+    late ticks, RTF 1.000 and snapshot age p99 1 tick, against 0.096 % late and age p99 44 for the worker
+    process with the busy-wait; beside a browser, FIFO took the soft-deadline loop from 42 % late to
+    0.2–0.3 %. On the Python backend a thread shares the GIL with the tick (49–98 % late), so the non-RT
     side is a worker process, the RT thread busy-waits through the slack (an idle vCPU made the next
-    CPython tick ~40 % slower: 13–21 % late → < 1 %) and adopts a snapshot every 2nd tick. On both: the RT
-    thread at nice −20 when the OS allows it (SCHED_FIFO cannot busy-wait: the kernel throttles RT threads
-    at 95 % of a CPU), the next snapshot fetched in the slack after each tick, and a re-sync as soon as
-    the loop is 2 ms behind. design.md §6 asks for a re-sync only beyond 0.1 s; measured, catching up
-    lags of up to 0.1 s back to back multiplies the late ticks (~3 per ms of stall at ~0.35 ms of slack
-    per tick), while re-syncing at 2 ms cost no measurable real-time factor (≥ 0.999).
+    CPython tick ~40 % slower: 13–21 % late → < 1 %; a busy-waiting SCHED_FIFO thread is throttled by the
+    kernel at 95 % of a CPU, so it stays time-shared) and adopts a snapshot every 2nd tick. On both: the RT
+    thread at nice −20 when the OS allows it, the next snapshot fetched in the slack after each tick, and a
+    re-sync as soon as the loop is 2 ms behind. design.md §6 asks for a re-sync only beyond 0.1 s; measured,
+    catching up lags of up to 0.1 s back to back multiplies the late ticks (~3 per ms of stall at ~0.35 ms
+    of slack per tick), while re-syncing at 2 ms cost no measurable real-time factor (≥ 0.999).
 
     Attributes:
         source: The controller to build (scenario, weights, method, decomposition).

@@ -36,9 +36,8 @@ from controller.wbc.dynamics import DynamicsSnapshot
 
 Array = NDArray[np.float64]
 
-#: Sleep of an idle non-RT loop between looks at the state [s] (it releases the GIL meanwhile).
-IDLE_POLL_S = 5e-5
-#: While :meth:`NonRtThread.wait_for` blocks, it looks whether the non-RT side failed this often [s].
+#: While :meth:`NonRtThread.wait_for` blocks, it looks whether the non-RT side failed this often [s]; the
+#: thread's own loop, waiting for a posted state, whether it is stopped.
 CHECK_EVERY_S = 0.05
 
 

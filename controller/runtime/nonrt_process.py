@@ -33,11 +33,14 @@ from numpy.typing import NDArray
 
 from controller.baselines.methods import METHODS
 from controller.runtime.exchange import SeqlockBuffer
-from controller.runtime.nonrt import IDLE_POLL_S, NonRtError, wait_for_snapshot
+from controller.runtime.nonrt import NonRtError, wait_for_snapshot
 from controller.runtime.scheduling import renice
 from controller.runtime.snapshot_codec import SnapshotChannel, SnapshotCodec
 from controller.scenarios.source import AssemblySource
 from controller.wbc.dynamics import DynamicsSnapshot
+
+#: Sleep of the idle worker between looks at the posted state [s].
+IDLE_POLL_S = 5e-5
 
 Array = NDArray[np.float64]
 

@@ -6,6 +6,7 @@ through ``executable_path``; WebGL runs on SwiftShader.
 from __future__ import annotations
 
 import io
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -31,6 +32,10 @@ FLAGS = (
 )
 VIEWPORT = {"width": 1280, "height": 800}  # for the README screenshot; tests use SMALL_VIEWPORT
 SMALL_VIEWPORT = {"width": 900, "height": 640}  # software WebGL: fewer pixels, less CPU
+
+
+class PageNotLive(WbcError):
+    """The studio's page never showed a live controller (its status line is in the message)."""
 
 
 class BrowserMissing(WbcError):
@@ -96,7 +101,14 @@ def open_live_page(context: Any, url: str, timeout_ms: float = 120_000) -> Any:
     # a locator's wait returns nothing; page.wait_for_selector would also adopt the canvas into the page's
     # main world, and in a CI run that step never finished within 60 s after the canvas was seen visible
     page.locator(SCENE_CANVAS).first.wait_for(state="visible", timeout=timeout_ms)
-    page.get_by_text("controller alive").first.wait_for(timeout=timeout_ms)
+    try:
+        page.get_by_text("controller alive").first.wait_for(timeout=timeout_ms)
+    except Exception as exc:  # playwright's TimeoutError: say what the status block showed instead
+        link = page.get_by_text(re.compile(r"controller (waiting|stale|lost)")).all_inner_texts()
+        raise PageNotLive(
+            f"the studio at {url} did not say 'controller alive' within {timeout_ms / 1e3:g} s; "
+            f"its status said: {' | '.join(link) or 'no controller link line'}"
+        ) from exc
     return page
 
 

@@ -75,19 +75,20 @@ def probe_of(endpoint: str) -> Iterator[Probe]:
         p.close()
 
 
-@pytest.fixture(scope="module")
+# the fall test's controller, studio and page end with it: the slowdown test then runs beside nothing else
+@pytest.fixture()
 def endpoint(browser: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     with spawned("--scenario", str(wide_com_workspace(tmp_path_factory.mktemp("fall")))) as endpoint:
         yield endpoint
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture()
 def probe(endpoint: str) -> Iterator[Probe]:
     with probe_of(endpoint) as p:
         yield p
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture()
 def studio(endpoint: str, probe: Probe) -> Iterator[StudioApp]:
     with connected_studio(endpoint) as app:
         yield app
@@ -125,6 +126,7 @@ def test_a_fall_shows_its_banner_freezes_the_plots_and_reset_brings_the_robot_ba
     assert not reset.is_visible()
     t, _ = studio.built.plots.history.ordered()
     assert t.size > 10 and float(t[-1]) < float(down["fell_t"])  # plotting again, from the reset's t = 0
+    page.close()
 
 
 def test_the_status_block_says_the_controller_is_slowed_down_and_why(browser: Any) -> None:

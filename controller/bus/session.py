@@ -35,6 +35,7 @@ from controller.bus.live import LiveSettings
 from controller.bus.protocol import Catalog, Keys, Rejection, encode_event, event, fall_event
 from controller.bus.state_record import StateEncoder
 from controller.runtime.fall import Fall
+from controller.runtime.joinable import JoinableThread
 from controller.runtime.loop_options import Command, LoopContext, TickInfo
 
 POLL_S = 1e-3  # [s] bus thread's sleep between polls of the channels
@@ -94,9 +95,9 @@ class Bus:
         self.falls: list[Fall] = []
         self._falls_reported = 0
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._thread: JoinableThread | None = None
         self._outbox: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
-        self._publisher: threading.Thread | None = None
+        self._publisher: JoinableThread | None = None
         self.dropped = 0  # samples the publisher thread skipped because it fell behind
         self._entities: list[Any] = []
         self._token: Any = None
@@ -116,10 +117,10 @@ class Bus:
         self._queryable = s.declare_queryable(k.config, zenoh.handlers.FifoChannel(16))
         self._cmd_sub = s.declare_subscriber(k.commands, zenoh.handlers.FifoChannel(COMMAND_CHANNEL))
         self._entities = [self._state_pub, self._event_pub, self._queryable, self._cmd_sub]
-        self._thread = threading.Thread(target=self._run, name="wbc-bus", daemon=True)
+        self._thread = JoinableThread(self._run, "wbc-bus")
         self._thread.start()
         if self.publish_thread:
-            self._publisher = threading.Thread(target=self._publish, name="wbc-pub", daemon=True)
+            self._publisher = JoinableThread(self._publish, "wbc-pub")
             self._publisher.start()
 
     def declare_alive(self) -> None:
@@ -133,7 +134,7 @@ class Bus:
         self._outbox.put(None)
         for thread in (self._thread, self._publisher):
             if thread is not None:
-                thread.join(timeout=5.0)
+                thread.join(5.0)
         self._thread = self._publisher = None
         for entity in [self._token, *reversed(self._entities)]:
             if entity is not None:

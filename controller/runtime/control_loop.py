@@ -25,6 +25,7 @@ import time
 from controller.errors import WbcError
 from controller.robot.sim import Sim
 from controller.runtime.deadline import LoopStopping, SoftDeadline
+from controller.runtime.joinable import JoinableThread
 from controller.runtime.loop_options import Command, LoopContext, LoopError, LoopOptions, TickHook, TickInfo
 from controller.runtime.machine import LoadMeter
 from controller.runtime.nonrt import NonRtThread
@@ -68,7 +69,7 @@ class ControlLoop:
         self._cpu_mark = -1  # the RT thread's CPU time at the last status [ns] (-1: not started)
         self._stop = threading.Event()
         self._done = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._thread: JoinableThread | None = None
         self._nonrt: NonRtThread | NonRtProcess | None = None
         self._failure: BaseException | None = None
         self._deadline: SoftDeadline | None = None  # the soft deadline's bookkeeping (set by the RT thread)
@@ -110,7 +111,7 @@ class ControlLoop:
         except BaseException:
             self.stop()
             raise
-        self._thread = threading.Thread(target=self._run, args=(first,), name="wbc-rt", daemon=True)
+        self._thread = JoinableThread(self._run, "wbc-rt", (first,))
         self._thread.start()
         self._schedule()
 
@@ -149,7 +150,7 @@ class ControlLoop:
         """Stop the RT thread and the non-RT side and wait for both (idempotent; never raises)."""
         self._stop.set()
         if self._thread is not None:
-            self._thread.join(timeout=10.0)
+            self._thread.join(10.0)
         if self._nonrt is not None:
             self._nonrt.stop()
         if self._saved_interval is not None:
@@ -165,8 +166,7 @@ class ControlLoop:
         """
         thread = self._thread
         if thread is not None:
-            thread.join(timeout_s)
-            finished = not thread.is_alive()
+            finished = thread.join(timeout_s)
         else:
             finished = self._done.is_set()
         if self._failure is not None:

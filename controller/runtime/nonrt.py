@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from controller.errors import WbcError
 from controller.runtime.exchange import Latest
+from controller.runtime.joinable import JoinableThread
 from controller.runtime.scheduling import renice
 from controller.wbc.dynamics import DynamicsSnapshot
 
@@ -71,11 +72,11 @@ class NonRtThread:
         self._published = threading.Event()  # set after every publish (wait_for blocks on it)
         self._posted = threading.Event()  # set by every post_state (the loop blocks on it)
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._thread: JoinableThread | None = None
 
     def start(self) -> None:
         """Start the thread (named ``wbc-nonrt``)."""
-        self._thread = threading.Thread(target=self._run, name="wbc-nonrt", daemon=True)
+        self._thread = JoinableThread(self._run, "wbc-nonrt")
         self._thread.start()
         if self._thread.native_id is not None:
             self.nice_note = renice(self._thread.native_id, self._nice)
@@ -157,7 +158,7 @@ class NonRtThread:
         self._stop.set()
         self._posted.set()
         if self._thread is not None:
-            self._thread.join(timeout=10.0)
+            self._thread.join(10.0)
             self._thread = None
 
 

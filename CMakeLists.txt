@@ -61,6 +61,9 @@ add_library(wbc_core STATIC
   ${WBC_NATIVE}/dynamics.cpp
   ${WBC_NATIVE}/capture.cpp
   ${WBC_NATIVE}/qp.cpp
+  ${WBC_NATIVE}/dense_qp.cpp
+  ${WBC_NATIVE}/joint_space.cpp
+  ${WBC_NATIVE}/baselines.cpp
   ${WBC_NATIVE}/step.cpp
   ${WBC_NATIVE}/nonrt_thread.cpp
   ${WBC_NATIVE}/controller.cpp

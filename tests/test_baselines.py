@@ -1,6 +1,8 @@
 """The comparison controllers of section V (``controller/baselines``, ``controller/baselines/methods.py``).
 
-Checked against the KKT oracle of eq. 1 (``tests/oracle.py``), never against the controllers themselves:
+Checked against the KKT oracle of eq. 1 (``tests/oracle.py``), never against the controllers themselves;
+the first three on both backends (the native core's methods, ``controller/native/baselines.hpp``, and the
+Python reference):
 
 - oracle 6 (design.md §4): feasible, non-conflicting tasks and no active inequality → proposed, qp, hqp and
   the unconstrained OS-WBC (eq. 7 without QP) produce the same task accelerations;
@@ -71,21 +73,22 @@ def _targets(asm: Assembly, q: np.ndarray, v: np.ndarray, accel: dict[str, np.nd
     return out
 
 
-@pytest.fixture(scope="module")
-def five_tasks() -> dict[str, Assembly]:
+@pytest.fixture(scope="module", params=["native", "python"])
+def five_tasks(request: pytest.FixtureRequest) -> dict[str, Assembly]:
     """Table 3's five tasks (20 DoF) on both feet, one assembly per method.
 
     The weighted QP gets weights 10⁷ … 10³: with feasible tasks any weights meet them, and the priority
     weights (10¹¹ … 10³) bound the lowest task's accuracy by the solver's tolerance
     (``weighted_qp.COST_SCALE_MAX``).
     """
+    backend = request.param  # the native core's methods (native/baselines.hpp) and the Python reference
     specs, _, floor = by_tasks_specs()
-    out = {m: assemble(specs["5"], floor, method=m) for m in ("proposed", "pinv", "hqp")}
+    out = {m: assemble(specs["5"], floor, method=m, backend=backend) for m in ("proposed", "pinv", "hqp")}
     tens = WeightSet("tens", MappingProxyType({t.name: 10.0 ** (8 - t.priority) for t in specs["5"].tasks}))
     spec = dataclasses.replace(
         specs["5"], weight_sets=MappingProxyType({"tens": tens}), default_weights="tens"
     )
-    return out | {"qp": assemble(spec, floor, method="qp")}
+    return out | {"qp": assemble(spec, floor, method="qp", backend=backend)}
 
 
 def test_oracle6_all_methods_give_the_same_task_accelerations_when_nothing_saturates(
@@ -142,11 +145,11 @@ def test_pinv_lets_a_lower_task_move_task_1_where_ours_does_not(five_tasks: dict
     assert np.abs(com["pinv"][1] - com["pinv"][0]).max() > 1e-3  # and the hand moves the CoM
 
 
-@pytest.fixture(scope="module")
-def conflicting() -> dict[str, Assembly]:
+@pytest.fixture(scope="module", params=["native", "python"])
+def conflicting(request: pytest.FixtureRequest) -> dict[str, Assembly]:
     """Scenario #3's tasks (T3 = left hand conflicts with T2 = left elbow), qp with the paper's 1e9…1."""
     spec, robot = load_spec("paper-3")
-    return {m: assemble(spec, robot, method=m) for m in ("proposed", "qp", "hqp")}
+    return {m: assemble(spec, robot, method=m, backend=request.param) for m in ("proposed", "qp", "hqp")}
 
 
 def _elbow_and_top(asm: Assembly, q: np.ndarray, v: np.ndarray, hand: float) -> tuple[float, float]:

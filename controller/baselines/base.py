@@ -92,8 +92,10 @@ class JointSpaceController(ABC):
         stack = wbc.stack
         reference = stack.evaluate(wbc.kin_rt, targets).copy()
         drift = stack.drift
+        contact_drift = wbc.contact_drift()
+        shared_ns = time.perf_counter_ns() - start
         terms = self.terms
-        terms.update(q, wbc.kin_rt.h, wbc.contact_drift(), -wbc.torque_limit, wbc.torque_limit)
+        terms.update(q, wbc.kin_rt.h, contact_drift, -wbc.torque_limit, wbc.torque_limit)
         sol = self.solve(reference, drift)
         y = sol.x
         torque_raw = terms.torque(y)
@@ -117,4 +119,5 @@ class JointSpaceController(ABC):
             contact_margin=terms.contact_bounds - terms.contact_rows @ wrench,
             snapshot_tick=snapshot_tick,
             rt_ns=time.perf_counter_ns() - start,
+            shared_ns=shared_ns,
         )

@@ -9,7 +9,9 @@ the active method:
   non-RT snapshot changes, so :meth:`snapshot` takes the method (the worker process is told it with each
   posted state, ``nonrt_process.py``);
 - ``qp``, ``hqp``: the joint-space baselines of ``controller/baselines`` (they use no snapshot; the
-  non-RT side keeps computing the proposed one so that a switch back finds a fresh snapshot).
+  non-RT side keeps computing the proposed one so that a switch back finds a fresh snapshot). On the native
+  backend their C++ ports run (``controller/native/baselines.hpp``, on the native kinematics and tasks); the
+  Python classes stay the reference they are tested against (``tests/test_native_baselines.py``).
 
 A switch keeps the targets (the target generator is shared), the warm starts of every QP (each method keeps
 its own) and the last applied torque (the fallback for a non-finite tick). Two methods generally command
@@ -86,6 +88,8 @@ class MultiMethodController(WholeBodyController):
             }
         except ConfigError as exc:
             self._unsupported = exc.message
+        if self.native is not None and self.baselines:  # the native qp and hqp (native/baselines.hpp)
+            self.native.core.set_baseline_weights([float(w) for w in weights], float(contact))
         self._active: JointSpaceController | None = None
         self._blend_left = 0
         self._blend_from = self._last_torque
@@ -127,6 +131,8 @@ class MultiMethodController(WholeBodyController):
             self._blend_left = SWITCH_BLEND_TICKS
             self._blend_offset = None
         self._active = self.baselines.get(name)
+        if self.native is not None:  # pinv is the proposed QP on pseudo-inverse snapshots
+            self.native.core.set_method(name if name in self.baselines else "proposed")
         self.method = name
 
     # ---- non-RT -------------------------------------------------------------------------------------
@@ -157,7 +163,7 @@ class MultiMethodController(WholeBodyController):
         """One RT tick of the active method (blended with the previous one's torque just after a switch)."""
         active = self._active
         fallback = self._last_torque
-        if active is None:
+        if active is None or self.native is not None:  # the native core runs every method itself
             out = super().step(q, v, targets, snap, measured)
         else:
             out = active.step(q, v, targets, fallback, snap.tick, measured)
@@ -185,3 +191,5 @@ class MultiMethodController(WholeBodyController):
         super().set_weights(task_weights, contact_weight)
         for baseline in self.baselines.values():
             baseline.set_weights(task_weights, contact_weight)
+        if self.native is not None and self.baselines:
+            self.native.core.set_baseline_weights([float(w) for w in task_weights], float(contact_weight))

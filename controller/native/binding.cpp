@@ -172,7 +172,8 @@ NB_MODULE(_native, m) {
       .def_ro("qp_status", &wbc::StepInfo::qp_status)
       .def_ro("qp_iterations", &wbc::StepInfo::qp_iterations)
       .def_ro("snapshot_tick", &wbc::StepInfo::snapshot_tick)
-      .def_ro("rt_ns", &wbc::StepInfo::rt_ns);
+      .def_ro("rt_ns", &wbc::StepInfo::rt_ns)
+      .def_ro("shared_ns", &wbc::StepInfo::shared_ns);
 
   nb::class_<wbc::QpProblem>(m, "QpProblem")
       .def_ro("h", &wbc::QpProblem::h)
@@ -218,6 +219,12 @@ NB_MODULE(_native, m) {
       .def("renew", &wbc::Controller::renew, Release())
       .def("reset", &wbc::Controller::reset, Release())
       .def("set_weights", &wbc::Controller::set_weights, "task_weights"_a, "contact_weight"_a, Release())
+      .def("set_method", &wbc::Controller::set_method, "name"_a, Release())
+      .def_prop_ro("method", &wbc::Controller::method)
+      .def("set_baseline_weights", &wbc::Controller::set_baseline_weights, "task_weights"_a, "contact_weight"_a,
+           Release())
+      .def_prop_ro("hqp_levels", &wbc::Controller::hqp_levels)
+      .def("hqp_level_z", &wbc::Controller::hqp_level_z, "level"_a)
       .def("set_torque_limit", &wbc::Controller::set_torque_limit, "limit"_a, Release())
       .def("set_gains", &wbc::Controller::set_gains, "task"_a, "kp"_a, "kv"_a, Release())
       .def("com", &wbc::Controller::com, Release())

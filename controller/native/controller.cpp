@@ -284,6 +284,30 @@ void Controller::set_gains(int task, double kp, double kv) {
   impl_->rt.set_gains(task, kp, kv);
 }
 
+void Controller::set_method(const std::string& name) {
+  std::lock_guard<std::mutex> lock(impl_->rt_mutex);
+  impl_->rt.set_method(name);
+}
+
+std::string Controller::method() const { return impl_->rt.method(); }
+
+void Controller::set_baseline_weights(const std::vector<double>& task_weights, double contact_weight) {
+  std::lock_guard<std::mutex> lock(impl_->rt_mutex);
+  impl_->rt.set_baseline_weights(task_weights, contact_weight);
+}
+
+int Controller::hqp_levels() const {
+  const HierarchicalQp* hqp = impl_->rt.hqp();
+  return hqp == nullptr ? 0 : hqp->levels();
+}
+
+Eigen::VectorXd Controller::hqp_level_z(int level) const {
+  std::lock_guard<std::mutex> lock(impl_->rt_mutex);
+  const HierarchicalQp* hqp = impl_->rt.hqp();
+  if (hqp == nullptr) throw Error("this controller has no HQP (its tasks do not allow the baselines)");
+  return hqp->level_z(level);
+}
+
 Eigen::Vector3d Controller::com() const { return impl_->rt.kinematics().com(); }
 Eigen::Vector3d Controller::com_velocity() const { return impl_->rt.kinematics().com_velocity(); }
 Eigen::VectorXd Controller::task_values() const { return impl_->rt.stack().values(); }

@@ -39,7 +39,8 @@ struct StepInfo {
   int qp_status = static_cast<int>(QpStatus::NotRun);
   int qp_iterations = 0;
   long snapshot_tick = 0;
-  long rt_ns = 0;  // compute time of the tick [ns]
+  long rt_ns = 0;      // compute time of the tick [ns]
+  long shared_ns = 0;  // of it: kinematics, task references and J̇_c q̇, which every method needs [ns]
 };
 
 }  // namespace wbc

@@ -64,6 +64,21 @@ RtController::RtController(const pinocchio::Model& model, const ControllerSpec& 
   amendment_.setZero(stack_.rows());
   capture_lower_.setZero();
   capture_upper_.setZero();
+  tau_lo_ = -torque_limit_;
+  // the comparison methods, where the task set allows them (base.py: no force task, no acceleration limit)
+  for (const Task& task : stack_.tasks())
+    if (unsupported_.empty() && (task.is_force || task.has_accel_limit()))
+      unsupported_ = "task '" + task.name + "': " + (task.is_force ? "force tasks" : "task acceleration limits") +
+                     " are only offered by methods proposed, pinv";
+  if (unsupported_.empty()) {
+    terms_ = std::make_unique<JointSpaceTerms>(model, stack_.tasks(), contacts_);
+    weighted_ = std::make_unique<WeightedQp>(*terms_, stack_.tasks(), settings_.qp_eps_abs, settings_.qp_max_iter);
+    hqp_ = std::make_unique<HierarchicalQp>(*terms_, stack_.tasks(), settings_.qp_max_iter);
+    set_baseline_weights(spec.task_weights, spec.contact_weight);
+    joint_torque_.setZero(k);
+    achieved_.setZero(stack_.rows());
+    wrench_.setZero(terms_->c);
+  }
 }
 
 RtController::~RtController() = default;
@@ -77,6 +92,7 @@ void RtController::set_torque_limit(const Eigen::VectorXd& limit) {
     throw Error("torque limits need k = " + std::to_string(torque_limit_.size()) + " entries");
   qp_->set_torque_limits(-limit, limit);
   torque_limit_ = limit;
+  tau_lo_ = -limit;
 }
 
 void RtController::check_finite_state(const ConstRef& q, const ConstRef& v) const {
@@ -106,45 +122,25 @@ void RtController::hold_targets(const ConstRef& q, const ConstRef& v, Eigen::Ref
 
 void RtController::prepare(const SnapshotPtr& snap) { qp_->prepare(snap); }
 
-StepInfo RtController::step(const ConstRef& q, const ConstRef& v, const ConstRef& targets, const SnapshotPtr& snap,
-                            bool measured, Eigen::Ref<Eigen::VectorXd> out) {
-  const auto start = std::chrono::steady_clock::now();
-  if (!snap) throw Error("no dynamics snapshot");
-  if (out.size() != layout_.size)
-    throw Error("the step's output buffer needs " + std::to_string(layout_.size) + " entries, got " +
-                std::to_string(out.size()));
+void RtController::evaluate(const ConstRef& q, const ConstRef& v, const ConstRef& targets, bool measured) {
   if (targets.size() != stack_.target_layout().size)
     throw Error("targets have " + std::to_string(targets.size()) + " entries; the tasks need " +
                 std::to_string(stack_.target_layout().size));
   if (!measured) measure(q, v);
-  // 1.–2. task values, errors, ẋ, J̇ q̇ and the PD references ẍ* (or F*)
+  // task values, errors, ẋ, J̇ q̇ and the PD references ẍ* (or F*)
   stack_.evaluate(kin_, targets);
   // J̇_c q̇ stacked over the contacts (c,)
   for (std::size_t j = 0; j < contacts_.size(); ++j)
     contact_drift_.segment<6>(6 * static_cast<Eigen::Index>(j)) = kin_.contact_drift(contacts_[j].frame_id);
-  const Eigen::VectorXd& h = kin_.h();
-  // c_i = J̇_i q̇ − J_i Φ h − J_i J̄_c J̇_c q̇, fresh every tick
-  drift_ = stack_.drift();
-  drift_.noalias() -= snap->j_phi * h;
-  drift_.noalias() -= snap->j_jbar_c * contact_drift_;
-  // 3. the task-oriented QP, with this tick's capture-point bounds on the CoM's x and y
-  const QpResult* result;
-  if (!capture_rows_.empty()) {
-    if (!has_capture_) {  // never held: the support as the robot stands at this tick
-      capture_ = support_region(kin_, contacts_, settings_.capture_margin, settings_.capture_gain);
-      has_capture_ = true;
-    }
-    capture_.bounds(kin_.com(), kin_.com_velocity(), capture_lower_, capture_upper_);
-    result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, capture_lower_, capture_upper_);
-  } else {
-    result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, no_bounds_, no_bounds_);
-  }
-  const QpResult& r = *result;
-  // 4. Γ clamped to the limits (NaN kept, as numpy's minimum/maximum do); the last torque if not finite
+}
+
+void RtController::write_outputs(const Eigen::VectorXd& torque_raw, const Eigen::VectorXd& xdd_opt,
+                                 const Eigen::VectorXd& contact_wrench, Eigen::Ref<Eigen::VectorXd> out) {
+  // Γ clamped to the limits (NaN kept, as numpy's minimum/maximum do); the last torque if not finite
   const Eigen::Index k = torque_limit_.size();
   auto torque = out.segment(layout_.torque, k);
   for (Eigen::Index i = 0; i < k; ++i) {
-    double t = r.torque[i];
+    double t = torque_raw[i];
     const double limit = torque_limit_[i];
     if (t > limit) t = limit;
     if (t < -limit) t = -limit;
@@ -152,32 +148,109 @@ StepInfo RtController::step(const ConstRef& q, const ConstRef& v, const ConstRef
   }
   if (!std::isfinite(torque.sum())) torque = last_torque_;  // a sum is finite iff every entry is
   last_torque_ = torque;
-  out.segment(layout_.torque_raw, k) = r.torque;
+  out.segment(layout_.torque_raw, k) = torque_raw;
   const Eigen::Index rows = stack_.rows();
   out.segment(layout_.reference, rows) = stack_.reference();
-  out.segment(layout_.xdd_opt, rows) = r.xdd_opt;
-  amendment_ = r.xdd_opt - stack_.reference();
+  out.segment(layout_.xdd_opt, rows) = xdd_opt;
+  amendment_ = xdd_opt - stack_.reference();
   stack_.norms(amendment_, out.segment(layout_.amendment, static_cast<Eigen::Index>(stack_.tasks().size())));
   out.segment(layout_.errors, rows) = stack_.error();
   const Eigen::Index c = contact_drift_.size();
-  out.segment(layout_.contact_wrench, c) = r.contact_wrench;  // predicted F_c (eq. 13)
+  out.segment(layout_.contact_wrench, c) = contact_wrench;
   auto margin = out.segment(layout_.contact_margin, dc_.size());  // d − C F_c (≥ 0: the row of eq. 15 holds)
   margin = dc_;
-  margin.noalias() -= cc_ * r.contact_wrench;
+  margin.noalias() -= cc_ * contact_wrench;
+}
+
+StepInfo RtController::step(const ConstRef& q, const ConstRef& v, const ConstRef& targets, const SnapshotPtr& snap,
+                            bool measured, Eigen::Ref<Eigen::VectorXd> out) {
+  const auto start = std::chrono::steady_clock::now();
+  if (!snap) throw Error("no dynamics snapshot");
+  if (out.size() != layout_.size)
+    throw Error("the step's output buffer needs " + std::to_string(layout_.size) + " entries, got " +
+                std::to_string(out.size()));
+  // 1. kinematics at (q, q̇), the references ẍ* and the drifts J̇ q̇, J̇_c q̇
+  evaluate(q, v, targets, measured);
   StepInfo info;
-  info.qp_ok = r.ok;
-  info.qp_status = static_cast<int>(r.status);
-  info.qp_iterations = r.iterations;
   info.snapshot_tick = snap->tick;
+  info.shared_ns = static_cast<long>(
+      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start).count());
+  if (baseline_ != nullptr) {
+    step_joint_space(out, info);
+  } else {
+    const Eigen::VectorXd& h = kin_.h();
+    // 2. c_i = J̇_i q̇ − J_i Φ h − J_i J̄_c J̇_c q̇, fresh every tick
+    drift_ = stack_.drift();
+    drift_.noalias() -= snap->j_phi * h;
+    drift_.noalias() -= snap->j_jbar_c * contact_drift_;
+    // 3. the task-oriented QP, with this tick's capture-point bounds on the CoM's x and y
+    const QpResult* result;
+    if (!capture_rows_.empty()) {
+      if (!has_capture_) {  // never held: the support as the robot stands at this tick
+        capture_ = support_region(kin_, contacts_, settings_.capture_margin, settings_.capture_gain);
+        has_capture_ = true;
+      }
+      capture_.bounds(kin_.com(), kin_.com_velocity(), capture_lower_, capture_upper_);
+      result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, capture_lower_, capture_upper_);
+    } else {
+      result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, no_bounds_, no_bounds_);
+    }
+    const QpResult& r = *result;
+    // 4. Γ (eq. 12) clamped, the predicted wrench (eq. 13)
+    write_outputs(r.torque, r.xdd_opt, r.contact_wrench, out);
+    info.qp_ok = r.ok;
+    info.qp_status = static_cast<int>(r.status);
+    info.qp_iterations = r.iterations;
+  }
   info.rt_ns = static_cast<long>(
       std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start).count());
   return info;
+}
+
+// controller/baselines/base.py's step after the shared part: the joint-space terms at q, the method's QPs,
+// Γ(y) = T y + h_a, the achieved ẍ_i = J_i q̈ + J̇_i q̇ (their "amendment" is what they gave up) and F_c.
+void RtController::step_joint_space(Eigen::Ref<Eigen::VectorXd> out, StepInfo& info) {
+  JointSpaceTerms& t = *terms_;
+  t.update(kin_.q(), kin_.h(), contact_drift_, tau_lo_, torque_limit_);
+  const BaselineSolution sol = baseline_->solve(stack_.reference(), stack_.drift());
+  const Eigen::VectorXd& y = *sol.y;
+  joint_torque_.noalias() = t.torque_map() * y;
+  joint_torque_ += t.h_a;
+  achieved_.noalias() = t.task_jacobian * y.head(t.n);
+  achieved_ += stack_.drift();
+  wrench_ = y.tail(t.c);
+  write_outputs(joint_torque_, achieved_, wrench_, out);
+  info.qp_ok = sol.ok;
+  info.qp_status = static_cast<int>(sol.status);
+  info.qp_iterations = sol.iterations;
+}
+
+void RtController::set_method(const std::string& name) {
+  if (name == "proposed") {
+    baseline_ = nullptr;
+  } else if (name == "qp" || name == "hqp") {
+    if (!terms_) throw Error("method '" + name + "' is not available here (" + unsupported_ + ")");
+    baseline_ = name == "qp" ? static_cast<JointSpaceMethod*>(weighted_.get()) : hqp_.get();
+  } else {
+    throw Error("unknown method '" + name + "'; the native core's methods are proposed, qp, hqp");
+  }
+  method_ = name;
+}
+
+void RtController::set_baseline_weights(const std::vector<double>& task_weights, double contact_weight) {
+  if (!terms_) return;
+  weighted_->set_weights(task_weights, contact_weight);
+  hqp_->set_weights(task_weights, contact_weight);
 }
 
 void RtController::renew() { qp_->renew(); }
 
 void RtController::reset() {
   qp_->reset();
+  if (terms_) {
+    weighted_->reset();
+    hqp_->reset();
+  }
   last_torque_.setZero();
 }
 

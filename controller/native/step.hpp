@@ -9,6 +9,7 @@
 #include <memory>
 #include <vector>
 
+#include "baselines.hpp"
 #include "capture.hpp"
 #include "outputs.hpp"
 #include "qp.hpp"
@@ -44,7 +45,15 @@ class RtController {
                 const Eigen::Ref<const Eigen::VectorXd>& targets, const SnapshotPtr& snap, bool measured,
                 Eigen::Ref<Eigen::VectorXd> out);
   void renew();  // the next tick solves on a fresh QP solver (WholeBodyController.renew_solver)
-  void reset();  // the QP's warm start and the last applied torque (a reset of the robot)
+  void reset();  // the QPs' warm starts and the last applied torque (a reset of the robot)
+
+  // The method of the next ticks (section V, controller/baselines/methods.py): "proposed" (this QP, on
+  // whatever snapshot it is given: pinv's too), "qp" (weighted_qp.py) or "hqp" (hqp.py). Throws Error for
+  // another name, or for qp/hqp on tasks they do not offer (force tasks, acceleration limits).
+  void set_method(const std::string& name);
+  const std::string& method() const { return method_; }
+  void set_baseline_weights(const std::vector<double>& task_weights, double contact_weight);
+  const HierarchicalQp* hqp() const { return hqp_.get(); }
 
  private:
   const pinocchio::Model& model_;
@@ -64,6 +73,21 @@ class RtController {
   Eigen::VectorXd no_bounds_;               // empty: no bounded rows this tick
   Eigen::Vector2d capture_lower_, capture_upper_;  // this tick's bounds on c̈ (x, y) [m/s²]
 
+  std::unique_ptr<JointSpaceTerms> terms_;  // the baselines' terms (null: this task set has none)
+  std::unique_ptr<WeightedQp> weighted_;
+  std::unique_ptr<HierarchicalQp> hqp_;
+  JointSpaceMethod* baseline_ = nullptr;   // the active baseline, null for "proposed"
+  std::string method_ = "proposed", unsupported_;
+  Eigen::VectorXd tau_lo_;                 // −limit, for the baselines' terms
+  Eigen::VectorXd joint_torque_, achieved_, wrench_;  // a baseline tick's Γ(y), ẍ_i and F_c
+
+  // 1. of step(): kinematics, the task references and J̇_c q̇ (every method's shared part)
+  void evaluate(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
+                const Eigen::Ref<const Eigen::VectorXd>& targets, bool measured);
+  // Clamp Γ to the limits into out's torque (the last torque if not finite), write every other field.
+  void write_outputs(const Eigen::VectorXd& torque_raw, const Eigen::VectorXd& xdd_opt,
+                     const Eigen::VectorXd& contact_wrench, Eigen::Ref<Eigen::VectorXd> out);
+  void step_joint_space(Eigen::Ref<Eigen::VectorXd> out, StepInfo& info);
   void check_finite_state(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v) const;
 };
 

@@ -66,6 +66,8 @@ class StepOutput:
         contact_margin: d − C F_c for each row of eq. 15 (11 per contact; ≥ 0 means satisfied).
         snapshot_tick: tick of the snapshot used.
         rt_ns: compute time of this tick [ns].
+        shared_ns: of ``rt_ns``, the part every method needs: kinematics at (q, q̇), the task references
+            and J̇_c q̇ [ns] (``bench``'s Table 3 splits each method's time at it).
     """
 
     torque: Array
@@ -81,6 +83,7 @@ class StepOutput:
     contact_margin: Array
     snapshot_tick: int
     rt_ns: int
+    shared_ns: int = 0
 
 
 class WholeBodyController:
@@ -293,6 +296,7 @@ class WholeBodyController:
         stack = self.stack
         reference = stack.evaluate(self.kin_rt, targets).copy()
         a_c = self.contact_drift()
+        shared_ns = time.perf_counter_ns() - start
         h = self.kin_rt.h
         drift = stack.drift - snap.j_phi @ h - snap.j_jbar_c @ a_c  # c_i, fresh every tick
         lower = upper = None
@@ -320,6 +324,7 @@ class WholeBodyController:
             contact_margin=self._dc - self._cc @ result.contact_wrench,
             snapshot_tick=snap.tick,
             rt_ns=time.perf_counter_ns() - start,
+            shared_ns=shared_ns,
         )
 
     def _native_step(
@@ -350,6 +355,7 @@ class WholeBodyController:
             contact_margin=out[o[7] : o[8]],
             snapshot_tick=int(info.snapshot_tick),
             rt_ns=time.perf_counter_ns() - start,
+            shared_ns=int(info.shared_ns),
         )
 
 

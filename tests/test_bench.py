@@ -52,18 +52,28 @@ def test_bench_writes_exactly_the_issue_keys_and_a_figure(tmp_path: Path) -> Non
     paths = write_bench(tmp_path, bench, details)
     written = json.loads((tmp_path / "bench.json").read_text())
     assert set(written) == {
-        "machine", "rt_ms", "nonrt_ms", "cod_vs_svd", "table3", "interactive", "method", "backend",
-        "python", "native_vs_python",
+        "machine", "rt_ms", "nonrt_ms", "cod_vs_svd", "table3", "table3_split", "table3_ratio", "interactive",
+        "method", "backend", "python", "native_vs_python",
     }  # fmt: skip
     assert written["method"] == "proposed" and written["backend"] == "native"
-    assert set(written["python"]) == {"rt_ms", "nonrt_ms"}
+    assert set(written["python"]) == {"rt_ms", "nonrt_ms", "table3", "table3_split"}
     assert set(written["native_vs_python"]) == {"rt_p50_ratio", "nonrt_p50_ratio"}
     py_rt, native_rt = written["python"]["rt_ms"]["by_contacts"]["3"], written["rt_ms"]["by_contacts"]["3"]
     ratio = written["native_vs_python"]["rt_p50_ratio"]
     assert ratio == pytest.approx(py_rt["p50"] / native_rt["p50"], abs=0.01)
-    assert list(written["table3"]) == ["1", "2", "3", "4", "5"]
-    for row in written["table3"].values():
-        assert set(row) == {"proposed_ms", "hqp_ms", "qp_ms"} and all(v > 0 for v in row.values())
+    for backend in (written, written["python"]):  # Table 3 on both backends, each tick split where they part
+        assert list(backend["table3"]) == ["1", "2", "3", "4", "5"]
+        for k, row in backend["table3"].items():
+            assert set(row) == {"proposed_ms", "hqp_ms", "qp_ms"} and all(v > 0 for v in row.values())
+            for method, part in backend["table3_split"][k].items():
+                assert part["shared_ms"] > 0 and part["own_ms"] > 0
+                # medians of the parts, not of the sum: close to the whole tick's median, not equal to it
+                assert part["shared_ms"] + part["own_ms"] == pytest.approx(row[f"{method}_ms"], rel=0.5)
+    ratio3 = written["table3_ratio"]
+    assert ratio3["tasks"] == 5 and ratio3["paper"] == pytest.approx(21.1)
+    five = written["table3"]["5"]
+    assert ratio3["native"] == pytest.approx(five["hqp_ms"] / five["proposed_ms"], abs=0.01)
+    assert {"python", "native_own", "python_own"} <= set(ratio3)
     for block, keys in KEYS.items():
         assert set(written[block]) == keys, block
     for kind, blocks in ((k, b) for k in ("rt_ms", "nonrt_ms") for b in (written, written["python"])):

@@ -11,8 +11,11 @@ QP iterations, RT times with and without a fresh snapshot, machine load during e
   COD and SVD calls interleaved, and the whole snapshot of that configuration with COD and with SVD at the
   same states; ratio = SVD time / COD time;
 - ``table3`` — RT time per tick (median) of the ``by_tasks`` configurations with the proposed method, the HQP
-  and the weighted QP (``controller/baselines``), all timed in that same shadowed run, interleaved: the
-  proposed tick reads the snapshot of the non-RT side, the baselines compute A, J and solve on the tick;
+  and the weighted QP (``controller/baselines``; on the native backend their C++ ports), all timed in that
+  same shadowed run, interleaved: the proposed tick reads the snapshot of the non-RT side, the baselines
+  compute A, J and solve on the tick. ``table3_split`` splits each into the part every method shares and
+  its own, ``table3_ratio`` gives hqp / proposed at five tasks beside the paper's (``table3.py``); with the
+  native backend the Python backend's Table 3 is timed in the same run (``python.table3``);
 - ``interactive`` — the paced 1 kHz controller (paper-1, the non-RT side live) for 60 s (``--quick``: 5 s).
 
 ``--method`` chooses the method of the ``rt_ms``/``nonrt_ms`` and ``interactive`` sections (default proposed),
@@ -34,7 +37,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from controller.bench import configs
+from controller.bench import configs, table3
 from controller.bench.shadow import Timings, shadow
 from controller.errors import WbcError
 from controller.runtime.control_loop import run_metered
@@ -258,14 +261,15 @@ def run_bench(
     tspecs, driver, floor = configs.by_tasks_specs()
     timed = (*configs.TABLE3_METHODS, *(() if method in configs.TABLE3_METHODS else (method,)))
     tvariants = {
-        f"{k}/{m}": configs.build(s, floor, method=m, backend=backend)
+        table3.key(k, m): configs.build(s, floor, method=m, backend=backend)
         for k, s in tspecs.items()
         for m in timed
     }
-    if reference:
+    if reference:  # Table 3 on the Python backend too, same states, interleaved
         tvariants |= {
-            f"{REFERENCE}/{k}": configs.build(s, floor, method=method, backend=REFERENCE)
+            table3.key(k, m, REFERENCE): configs.build(s, floor, method=m, backend=REFERENCE)
             for k, s in tspecs.items()
+            for m in timed
         }
     svd_twin = configs.build(tspecs["5"], floor, decomposition="svd", method=method, backend=backend)
     meter.start()
@@ -274,13 +278,14 @@ def run_bench(
     )
     meter.stop()
     tasks_t = {k: all_t[f"{k}/{method}"] for k in tspecs}
-    table3 = {
-        k: {f"{m}_ms": _ms(all_t[f"{k}/{m}"].rt_ns, 50) for m in configs.TABLE3_METHODS} for k in tspecs
-    }
-    details["table3"] = {
-        k: {m: _describe(tvariants[f"{k}/{m}"], all_t[f"{k}/{m}"]) for m in configs.TABLE3_METHODS}
-        for k in tspecs
-    }
+    keys = list(tspecs)
+    backends = {chosen: "", **({REFERENCE: REFERENCE} if reference else {})}
+    tables = {b: table3.table(all_t, keys, prefix) for b, prefix in backends.items()}
+    splits = {b: table3.split(all_t, keys, prefix) for b, prefix in backends.items()}
+    details["table3"] = {k: {} for k in tspecs}
+    for k in tspecs:
+        for m in configs.TABLE3_METHODS:
+            details["table3"][k][m] = _describe(tvariants[table3.key(k, m)], all_t[table3.key(k, m)])
     details["by_tasks"] = {k: _describe(tvariants[f"{k}/{method}"], t) for k, t in tasks_t.items()}
     details["by_tasks_load"] = _load(meter)
 
@@ -311,13 +316,18 @@ def run_bench(
             "by_tasks": {k: _p50_p99(t.nonrt_ns) for k, t in tasks_t.items()},
         },
         "cod_vs_svd": cod_vs_svd,
-        "table3": table3,
+        "table3": tables[chosen],
+        "table3_split": splits[chosen],
+        "table3_ratio": table3.ratios(tables, splits),
         "interactive": figures,
         "method": method,
         "backend": chosen,
     }
     if reference:
+        for k in tspecs:  # the by_tasks figures of the Python backend: its run of the chosen method
+            all_t[f"{REFERENCE}/{k}"] = all_t[table3.key(k, method, REFERENCE)]
         bench |= _reference_block(bench, contacts_all, all_t, specs, tspecs)
+        bench["python"] |= {"table3": tables[REFERENCE], "table3_split": splits[REFERENCE]}
     bench["machine"].pop("load_avg_1min", None)
     details["machine_load_avg_1min"] = machine_info()["load_avg_1min"]
     return bench, details

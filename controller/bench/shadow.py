@@ -31,6 +31,7 @@ class Timings:
     """Per-call times of one variant [ns] and its QP outcome, after warm-up."""
 
     rt_ns: list[int] = field(default_factory=list)  # every tick
+    shared_ns: list[int] = field(default_factory=list)  # of it: the part every method shares (StepOutput)
     rt_new_ns: list[int] = field(default_factory=list)  # ticks with a fresh snapshot (full QP matrix update)
     rt_same_ns: list[int] = field(default_factory=list)  # ticks reusing the snapshot
     nonrt_ns: list[int] = field(default_factory=list)  # refresh ticks
@@ -115,6 +116,7 @@ def shadow(
             if tick < warmup:
                 continue
             record.rt_ns.append(rt_ns)
+            record.shared_ns.append(result.shared_ns)
             (record.rt_new_ns if refresh else record.rt_same_ns).append(rt_ns)
             record.qp_iterations.append(result.qp_iterations)
             record.qp_failures += not result.qp_ok

@@ -70,6 +70,18 @@ def test_paper1_tracks_the_com_and_hand_moves_without_failures(tmp_path: Path) -
 
 
 @pytest.mark.slow
+def test_paper1_contacts_realise_the_wrench_the_qp_predicts() -> None:
+    """The whole scenario #1, as shipped: at the 99th percentile of its ticks each contact's measured CoP is
+    within 1 mm of the QP's prediction and its f_z within 2 N (docs/contacts.md). A percentile over a run
+    depends on how much of it moves: the compressed ``early_paper1`` (5.5 s, moving for 4) gives 1.7 mm."""
+    s = run(RunOptions(scenario="paper-1")).summary
+    assert not s["fell"] and s["qp"]["failures"] == 0
+    for name, contact in s["contacts"].items():
+        assert contact["cop_pred_error_p99_m"] < 1e-3, name
+        assert contact["fz_pred_error_p99_N"] < 2.0, name
+
+
+@pytest.mark.slow
 def test_paper1_passes_no_measured_bound_of_eq_15_where_the_papers_cost_lets_the_palm_pass_them(
     tmp_path: Path,
 ) -> None:

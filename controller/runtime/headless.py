@@ -166,7 +166,7 @@ def make_summary(
         "fall_cause": None if fall is None else fall.cause,
         "window_s": list(window),
         "tasks": summary.task_figures(arrays, [tk.name for tk in asm.tasks], window),
-        "contacts": summary.contact_figures(arrays["wrench_meas"], asm.contacts),
+        "contacts": summary.contact_figures(arrays["wrench_meas"], asm.contacts, arrays["wrench_pred"]),
         "torque": summary.torque_figures(
             arrays["torque"], arrays["torque_raw"], asm.torque_limit, robot.joint_names, dt
         ),

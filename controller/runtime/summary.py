@@ -5,6 +5,9 @@ rad), amendments are ‖ẍ_opt − ẍ*‖. Contact figures come from the *meas
 contact frame over the whole run; ``violation_max`` is by how much a measured row of eq. 15 passed its
 bound (in the row's unit, N or N·m as the rows are written in ``contacts.py``; 0 when it never did), and
 ``violations`` gives the same per quantity in natural units (f_z [N], friction ratio [-], CoP [m]).
+Given the predicted wrenches too (the QP's F_c of each tick, eq. 13), ``cop_pred_error_p99_m`` and
+``fz_pred_error_p99_N`` say how far MuJoCo's realised contact left the prediction: the 99th percentile over
+the run's ticks of the distance between measured and predicted CoP [m] and of |f_z measured − predicted| [N].
 A joint is "saturated" when its applied torque sat at its limit for at least 50 ms.
 """
 
@@ -47,8 +50,25 @@ def task_figures(arrays: Mapping[str, Array], task_names: Sequence[str], window:
     return out
 
 
-def contact_figures(wrench: Array, contacts: Sequence[PlaneContact]) -> dict:
-    """Measured f_z, CoP range, friction use and violations per contact (whole run)."""
+def prediction_figures(measured: Array, predicted: Array) -> dict[str, float]:
+    """p99 over the ticks of ‖CoP measured − predicted‖ [m] and |f_z measured − predicted| [N] of one contact
+    (wrenches (n, 6) in its frame); ticks where either is not finite are left out."""
+    keep = np.all(np.isfinite(measured), axis=1) & np.all(np.isfinite(predicted), axis=1)
+    m, p = measured[keep], predicted[keep]
+    if not len(m):
+        return {"cop_pred_error_p99_m": float("nan"), "fz_pred_error_p99_N": float("nan")}
+    (mx, my), (px, py) = cop(m), cop(p)
+    distance = np.hypot(mx - px, my - py)
+    distance = distance[np.isfinite(distance)]  # f_z = 0: no CoP
+    return {
+        "cop_pred_error_p99_m": float(np.percentile(distance, 99)) if distance.size else float("nan"),
+        "fz_pred_error_p99_N": float(np.percentile(np.abs(m[:, 2] - p[:, 2]), 99)),
+    }
+
+
+def contact_figures(wrench: Array, contacts: Sequence[PlaneContact], predicted: Array | None = None) -> dict:
+    """Measured f_z, CoP range, friction use and violations per contact (whole run); with the predicted
+    wrenches also how far the measured ones left them (:func:`prediction_figures`)."""
     out = {}
     for j, c in enumerate(contacts):
         w = wrench[:, 6 * j : 6 * j + 6]
@@ -77,6 +97,8 @@ def contact_figures(wrench: Array, contacts: Sequence[PlaneContact]) -> dict:
             "violation_max": max(0.0, float(np.max(excess))) if excess.size else 0.0,
             "violations": viol,
         }
+        if predicted is not None:
+            out[c.name] |= prediction_figures(wrench[:, 6 * j : 6 * j + 6], predicted[:, 6 * j : 6 * j + 6])
     return out
 
 

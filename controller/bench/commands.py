@@ -1,6 +1,6 @@
-"""The benchmark subcommands of ``wbc-studio``: ``bench``, ``compare``, ``bus-bench``, ``load-bench``,
-``encode-bench`` and ``loop-bench`` — their arguments and what each prints (``controller/cli.py`` hands
-them over; each measurement lives in its own module of this package)."""
+"""The benchmark subcommands of ``wbc-studio``: ``bench``, ``compare``, ``checks``, ``bus-bench``,
+``load-bench``, ``encode-bench`` and ``loop-bench`` — their arguments and what each prints
+(``controller/cli.py`` hands them over; each measurement lives in its own module of this package)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from controller.bench import loop_bench
 from controller.errors import WbcError
 
 #: The subcommands this module runs.
-COMMANDS = ("bench", "compare", "bus-bench", "load-bench", "encode-bench", "loop-bench")
+COMMANDS = ("bench", "compare", "checks", "bus-bench", "load-bench", "encode-bench", "loop-bench")
 
 
 def add_parsers(
@@ -52,6 +52,12 @@ def add_parsers(
     m.add_argument(
         "--out", type=Path, default=Path("runs/compare"), help="output directory (default: runs/compare)"
     )
+    c = sub.add_parser(
+        "checks", help="the off-paper check scenarios (config/scenarios/checks) against their bars (JSON)"
+    )
+    c.add_argument("--out", type=Path, default=Path("runs/checks"), help="output directory")
+    c.add_argument("--only", help="comma-separated check names (default: all)")
+    c.add_argument("--short", action="store_true", help="end each run 1 s after its last move (the tests')")
     bb = sub.add_parser(
         "bus-bench", help="late ticks with the state published vs not, one run: bus_bench.json"
     )
@@ -76,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     handlers = {
         "bench": _bench,
         "compare": _compare,
+        "checks": _checks,
         "bus-bench": _bus_bench,
         "load-bench": _load_bench,
         "encode-bench": _encode_bench,
@@ -208,3 +215,21 @@ def _compare(args: argparse.Namespace) -> int:
         print(f"  wrote {path}")
     print((args.out / "compare.md").read_text())
     return 1 if any(r.summary["fell"] for r in results.values()) else 0
+
+
+def _checks(args: argparse.Namespace) -> int:
+    from controller.bench.checks import check_paths, run_checks, write_checks
+
+    paths = check_paths()
+    if args.only:
+        wanted = [n.strip() for n in args.only.split(",") if n.strip()]
+        known = {p.stem: p for p in paths}
+        unknown = [n for n in wanted if n not in known]
+        if unknown:
+            raise WbcError(f"--only: no check {', '.join(unknown)}; the checks are: {', '.join(known)}")
+        paths = [known[n] for n in wanted]
+    verdicts = run_checks(paths, args.short, progress=lambda m: print(f"checks: {m}", flush=True))
+    path = write_checks(args.out, verdicts)
+    passed = sum(v.passed for v in verdicts)
+    print(f"{passed} of {len(verdicts)} checks pass; wrote {path}")
+    return 0 if passed == len(verdicts) else 1

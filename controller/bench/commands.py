@@ -193,6 +193,13 @@ def _bench(args: argparse.Namespace) -> int:
         f"COD vs SVD (SVD time / COD time): W {cod['w_ratio']:.2f}x, "
         f"whole snapshot {cod['snapshot_ratio']:.2f}x"
     )
+    ratio3 = bench["table3_ratio"]
+    backends = [b for b in (backend, "python") if b in ratio3]
+    print(
+        "Table 3, 5 tasks, hqp / proposed: "
+        + ", ".join(f"{ratio3[b]:.1f}× {b} (own parts {ratio3[b + '_own']:.1f}×)" for b in backends)
+        + f"; the paper {ratio3['paper']:.0f}×"
+    )
     print(
         f"interactive {inter['duration_s']:g} s: {100 * inter['late_fraction']:.3f} % late, "
         f"real-time factor {inter['real_time_factor']:.3f}, snapshot age p99 {inter['age_ticks_p99']:g} ticks"

@@ -1,5 +1,5 @@
-"""The benchmark subcommands of ``wbc-studio``: ``bench``, ``compare``, ``checks``, ``bus-bench``,
-``load-bench``, ``encode-bench`` and ``loop-bench`` — their arguments and what each prints
+"""The benchmark subcommands of ``wbc-studio``: ``bench``, ``compare``, ``checks``, ``contact-probe``,
+``bus-bench``, ``load-bench``, ``encode-bench`` and ``loop-bench`` — their arguments and what each prints
 (``controller/cli.py`` hands them over; each measurement lives in its own module of this package)."""
 
 from __future__ import annotations
@@ -13,7 +13,9 @@ from controller.bench import loop_bench
 from controller.errors import WbcError
 
 #: The subcommands this module runs.
-COMMANDS = ("bench", "compare", "checks", "bus-bench", "load-bench", "encode-bench", "loop-bench")
+COMMANDS = (
+    "bench", "compare", "checks", "contact-probe", "bus-bench", "load-bench", "encode-bench", "loop-bench"
+)  # fmt: skip
 
 
 def add_parsers(
@@ -58,6 +60,14 @@ def add_parsers(
     c.add_argument("--out", type=Path, default=Path("runs/checks"), help="output directory")
     c.add_argument("--only", help="comma-separated check names (default: all)")
     c.add_argument("--short", action="store_true", help="end each run 1 s after its last move (the tests')")
+    cp = sub.add_parser(
+        "contact-probe", help="each contact in MuJoCo beside the QP's prediction, tick by tick (JSON)"
+    )
+    cp.add_argument("--scenario", required=True, help="scenario name or path")
+    cp.add_argument("--from", dest="t_from", type=float, default=0.0, help="window start [s] (default: 0)")
+    cp.add_argument("--to", dest="t_to", type=float, required=True, help="window end, the run's end [s]")
+    cp.add_argument("--every", type=int, default=10, help="record every N-th tick (default: 10)")
+    cp.add_argument("--out", type=Path, default=Path("runs/contact-probe"), help="output directory")
     bb = sub.add_parser(
         "bus-bench", help="late ticks with the state published vs not, one run: bus_bench.json"
     )
@@ -83,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         "bench": _bench,
         "compare": _compare,
         "checks": _checks,
+        "contact-probe": _contact_probe,
         "bus-bench": _bus_bench,
         "load-bench": _load_bench,
         "encode-bench": _encode_bench,
@@ -240,3 +251,17 @@ def _checks(args: argparse.Namespace) -> int:
     passed = sum(v.passed for v in verdicts)
     print(f"{passed} of {len(verdicts)} checks pass; wrote {path}")
     return 0 if passed == len(verdicts) else 1
+
+
+def _contact_probe(args: argparse.Namespace) -> int:
+    from controller.bench.contact_probe import probe, write_probe
+
+    result = probe(args.scenario, args.t_from, args.t_to, args.every)
+    path = write_probe(args.out, result)
+    worst: dict[str, float] = {}
+    for sample in result["samples"]:
+        for name, c in sample["contacts"].items():
+            worst[name] = max(worst.get(name, 0.0), c["drift_rad"])
+    drifts = ", ".join(f"{n} {v:.4f} rad" for n, v in worst.items())
+    print(f"{len(result['samples'])} samples; largest contact-site rotation: {drifts}; wrote {path}")
+    return 0

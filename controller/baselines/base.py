@@ -20,9 +20,19 @@ from controller.baselines.dense_qp import Solution
 from controller.baselines.terms import JointSpaceTerms
 from controller.errors import ConfigError
 from controller.wbc.step import StepOutput, WholeBodyController
-from controller.wbc.tasks import TaskTarget
+from controller.wbc.tasks import Task, TaskTarget
 
 Array = NDArray[np.float64]
+
+
+def unsupported(tasks: Sequence[Task]) -> str:
+    """Why the joint-space formulation cannot run ``tasks`` (it offers no force tasks and no task
+    acceleration limits), or "" if it can."""
+    for t in tasks:
+        if t.is_force or t.accel_limit is not None:
+            what = "force tasks" if t.is_force else "task acceleration limits"
+            return f"task {t.name!r}: {what} are only offered by methods proposed, pinv"
+    return ""
 
 
 class JointSpaceController(ABC):
@@ -39,14 +49,9 @@ class JointSpaceController(ABC):
             ConfigError: for tasks the joint-space formulation does not offer (force tasks, acceleration
                 limits).
         """
-        for t in wbc.tasks:
-            if t.is_force or t.accel_limit is not None:
-                what = "force tasks" if t.is_force else "task acceleration limits"
-                raise ConfigError(
-                    "<method>",
-                    self.name,
-                    f"task {t.name!r}: {what} are only offered by methods proposed, pinv",
-                )
+        reason = unsupported(wbc.tasks)
+        if reason:
+            raise ConfigError("<method>", self.name, reason)
         self.wbc = wbc
         self.terms = JointSpaceTerms(wbc.kin_rt.model, wbc.tasks, wbc.contacts)
         self.n = self.terms.n

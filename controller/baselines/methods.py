@@ -31,7 +31,8 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from controller.baselines import HierarchicalQpController, JointSpaceController, WeightedQpController
-from controller.errors import ConfigError, WbcError
+from controller.baselines.base import unsupported
+from controller.errors import WbcError
 from controller.wbc.contacts import PlaneContact
 from controller.wbc.dynamics import DynamicsSnapshot
 from controller.wbc.step import ControllerSettings, StepOutput, WholeBodyController
@@ -41,6 +42,9 @@ Array = NDArray[np.float64]
 
 #: The controller methods, switchable between two ticks (section V).
 METHODS: tuple[str, ...] = ("proposed", "pinv", "qp", "hqp")
+
+#: The joint-space baselines (``controller/baselines``), offered unless the tasks rule them out.
+JOINT_SPACE_METHODS: tuple[str, ...] = ("qp", "hqp")
 
 #: Ticks over which a switch fades the torque difference between the old and the new method [ticks] (50 ms).
 SWITCH_BLEND_TICKS = 50
@@ -79,16 +83,18 @@ class MultiMethodController(WholeBodyController):
         """
         super().__init__(model, tasks, contacts, torque_limit, task_weights, contact_weight, settings)
         weights, contact = baseline_weights or (task_weights, contact_weight)
+        self._unsupported = unsupported(self.tasks)
+        #: The joint-space methods these tasks allow (none with force tasks or acceleration limits).
+        self.joint_space_methods: tuple[str, ...] = () if self._unsupported else JOINT_SPACE_METHODS
+        #: The Python baselines, by name; on the native backend none: its core runs its own
+        #: (``native/baselines.hpp``, tested against these in ``tests/test_native_baselines.py``).
         self.baselines: dict[str, JointSpaceController] = {}
-        self._unsupported = ""
-        try:
+        if self.joint_space_methods and self.native is None:
             self.baselines = {
                 "qp": WeightedQpController(self, weights, contact),
                 "hqp": HierarchicalQpController(self, weights, contact),
             }
-        except ConfigError as exc:
-            self._unsupported = exc.message
-        if self.native is not None and self.baselines:  # the native qp and hqp (native/baselines.hpp)
+        elif self.joint_space_methods and self.native is not None:
             self.native.core.set_baseline_weights([float(w) for w in weights], float(contact))
         self._active: JointSpaceController | None = None
         self._blend_left = 0
@@ -101,7 +107,7 @@ class MultiMethodController(WholeBodyController):
     @property
     def methods(self) -> tuple[str, ...]:
         """The methods this controller can switch to."""
-        return tuple(m for m in METHODS if m in RESOLUTION and (m not in ("qp", "hqp") or self.baselines))
+        return tuple(m for m in METHODS if m not in JOINT_SPACE_METHODS or m in self.joint_space_methods)
 
     @property
     def method_index(self) -> int:
@@ -111,7 +117,7 @@ class MultiMethodController(WholeBodyController):
     @property
     def uses_snapshot(self) -> bool:
         """Whether the active method reads the dynamics snapshot (qp/hqp do not)."""
-        return self._active is None
+        return self.method not in JOINT_SPACE_METHODS
 
     def set_method(self, name: str) -> None:
         """Make ``name`` the active method from the next tick on (call between two ticks, on the RT thread).
@@ -121,7 +127,7 @@ class MultiMethodController(WholeBodyController):
         """
         if name not in RESOLUTION:
             raise MethodError(f"unknown method {name!r}; methods are: {', '.join(self.methods)}")
-        if name in ("qp", "hqp") and not self.baselines:
+        if name in JOINT_SPACE_METHODS and name not in self.joint_space_methods:
             raise MethodError(
                 f"method {name!r} is not available here ({self._unsupported}); "
                 f"methods are: {', '.join(self.methods)}"
@@ -132,7 +138,7 @@ class MultiMethodController(WholeBodyController):
             self._blend_offset = None
         self._active = self.baselines.get(name)
         if self.native is not None:  # pinv is the proposed QP on pseudo-inverse snapshots
-            self.native.core.set_method(name if name in self.baselines else "proposed")
+            self.native.core.set_method(name if name in JOINT_SPACE_METHODS else "proposed")
         self.method = name
 
     # ---- non-RT -------------------------------------------------------------------------------------
@@ -149,7 +155,7 @@ class MultiMethodController(WholeBodyController):
     # ---- RT -----------------------------------------------------------------------------------------
     def prepare(self, snap: DynamicsSnapshot) -> None:
         """Adopt ``snap`` ahead of its tick (only the proposed/pinv QP reads snapshots)."""
-        if self._active is None:
+        if self.uses_snapshot:
             super().prepare(snap)
 
     def step(
@@ -163,7 +169,7 @@ class MultiMethodController(WholeBodyController):
         """One RT tick of the active method (blended with the previous one's torque just after a switch)."""
         active = self._active
         fallback = self._last_torque
-        if active is None or self.native is not None:  # the native core runs every method itself
+        if active is None:  # the proposed QP, or the native core, which runs every method itself
             out = super().step(q, v, targets, snap, measured)
         else:
             out = active.step(q, v, targets, fallback, snap.tick, measured)
@@ -191,5 +197,5 @@ class MultiMethodController(WholeBodyController):
         super().set_weights(task_weights, contact_weight)
         for baseline in self.baselines.values():
             baseline.set_weights(task_weights, contact_weight)
-        if self.native is not None and self.baselines:
+        if self.native is not None and self.joint_space_methods:
             self.native.core.set_baseline_weights([float(w) for w in task_weights], float(contact_weight))

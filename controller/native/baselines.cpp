@@ -55,11 +55,12 @@ void add_regularisation(const JointSpaceTerms& t, double w_tau, double w_f, doub
 
 // ------------------------------------------------------------------------------------------- WeightedQp
 
-WeightedQp::WeightedQp(const JointSpaceTerms& terms, const std::vector<Task>& tasks, double eps_abs, int max_iter)
+WeightedQp::WeightedQp(JointSpaceTerms& terms, const std::vector<Task>& tasks, double eps_abs, int max_iter)
     : terms_(terms),
       task_dims_(dims_of(tasks)),
       qp_(terms.n_z, 0, terms.n_in, eps_abs, max_iter),
       y_(Eigen::VectorXd::Zero(terms.n_var)),
+      start_(Eigen::VectorXd::Zero(terms.n_z)),
       a_(RowMatrix::Zero(0, terms.n_z)),
       b_(Eigen::VectorXd::Zero(0)) {
   set_weights(std::vector<double>(tasks.size(), 1.0), 1.0);
@@ -83,10 +84,9 @@ BaselineSolution WeightedQp::solve(const Eigen::VectorXd& reference, const Eigen
   h_.noalias() = jw_.transpose() * jw_;
   g_.noalias() = -(jw_.transpose() * rw_);
   add_regularisation(t, w_tau_, w_f_, w_qdd_, tz_, sz_, zq_, t0_, s0_, h_, g_);
-  const Eigen::VectorXd start = t.project(y_);  // the last optimum in this tick's coordinates
-  const Eigen::VectorXd z_start = qp_.z();
-  const DenseSolution sol = qp_.solve(h_, g_, a_, b_, t.ineq_z, t.lower_z, t.upper_z, start, b_, z_start);
-  if (sol.ok) y_ = t.lift(qp_.x());
+  terms_.project(y_, start_);  // the last optimum in this tick's coordinates
+  const DenseSolution sol = qp_.solve(h_, g_, a_, b_, t.ineq_z, t.lower_z, t.upper_z, start_, b_, qp_.z());
+  if (sol.ok) t.lift(qp_.x(), y_);
   return {sol.ok, sol.status, sol.iterations, &y_};
 }
 
@@ -97,8 +97,9 @@ void WeightedQp::reset() {
 
 // ------------------------------------------------------------------------------------------- HierarchicalQp
 
-HierarchicalQp::HierarchicalQp(const JointSpaceTerms& terms, const std::vector<Task>& tasks, int max_iter)
-    : terms_(terms), task_dims_(dims_of(tasks)), y_(Eigen::VectorXd::Zero(terms.n_var)) {
+HierarchicalQp::HierarchicalQp(JointSpaceTerms& terms, const std::vector<Task>& tasks, int max_iter)
+    : terms_(terms), task_dims_(dims_of(tasks)), y_(Eigen::VectorXd::Zero(terms.n_var)),
+      z_(Eigen::VectorXd::Zero(terms.n_z)) {
   std::vector<int> starts{0};  // task rows per priority level
   int previous = 0;
   bool first = true;
@@ -111,9 +112,11 @@ HierarchicalQp::HierarchicalQp(const JointSpaceTerms& terms, const std::vector<T
     starts.back() += task.dim();
   }
   for (std::size_t i = 0; i + 1 < starts.size(); ++i)
-    levels_.push_back({starts[i], starts[i + 1], DenseQp(terms.n_z, starts[i], terms.n_in, kHqpEpsAbs, max_iter)});
+    levels_.push_back({starts[i], starts[i + 1], DenseQp(terms.n_z, starts[i], terms.n_in, kHqpEpsAbs, max_iter),
+                       Eigen::VectorXd::Zero(starts[i])});
   const int total = starts.back();
-  levels_.push_back({total, total, DenseQp(terms.n_z, total, terms.n_in, kHqpEpsAbs, max_iter)});
+  levels_.push_back(
+      {total, total, DenseQp(terms.n_z, total, terms.n_in, kHqpEpsAbs, max_iter), Eigen::VectorXd::Zero(total)});
   frozen_ = Eigen::VectorXd::Zero(total);
   set_weights(std::vector<double>(tasks.size(), 1.0), 1.0);
 }
@@ -136,10 +139,15 @@ BaselineSolution HierarchicalQp::solve(const Eigen::VectorXd& reference, const E
   bool ok = true;
   int iterations = 0;
   QpStatus status = QpStatus::Solved;
-  z_ = t.project(y_);  // the last optimum in this tick's coordinates
-  Eigen::VectorXd x0 = z_, y0 = Eigen::VectorXd::Zero(0), z0 = levels_.front().qp.z();
+  terms_.project(y_, z_);  // the last optimum in this tick's coordinates
+  const Level* prev = nullptr;
   for (Level& level : levels_) {
     const int rows = level.stop - level.start, above = level.start;
+    // the start: the latest optimum z (feasible here), the level above's multipliers padded with zeros
+    // for the rows it adds, and its inequality multipliers (the first level: its own of the last tick)
+    level.y_start.setZero();
+    if (prev != nullptr) level.y_start.head(prev->qp.n_eq()) = prev->qp.y();
+    const Eigen::VectorXd& z_start = (prev != nullptr ? prev : &level)->qp.z();
     if (rows > 0) {
       jw_ = sqrt_w_.segment(level.start, rows).asDiagonal() * jz.middleRows(level.start, rows);
       h_.noalias() = jw_.transpose() * jw_;
@@ -150,10 +158,9 @@ BaselineSolution HierarchicalQp::solve(const Eigen::VectorXd& reference, const E
       add_regularisation(t, kTorqueWeight, w_f_, kAccelerationWeight, tz_, sz_, zq_, t0_, s0_, h_, g_);
     }
     // the levels above frozen at the latest optimum z: consistent even when they outnumber z's entries
-    a_ = jz.topRows(above);
-    frozen_.head(above).noalias() = a_ * z_;
-    const Eigen::VectorXd b = frozen_.head(above);
-    const DenseSolution sol = level.qp.solve(h_, g_, a_, b, t.ineq_z, t.lower_z, t.upper_z, x0, y0, z0);
+    frozen_.head(above).noalias() = jz.topRows(above) * z_;
+    const DenseSolution sol = level.qp.solve(h_, g_, jz.topRows(above), frozen_.head(above), t.ineq_z, t.lower_z,
+                                             t.upper_z, z_, level.y_start, z_start);
     iterations += sol.iterations;
     if (sol.ok) {
       z_ = level.qp.x();
@@ -161,13 +168,9 @@ BaselineSolution HierarchicalQp::solve(const Eigen::VectorXd& reference, const E
       ok = false;
       status = sol.status;
     }
-    // the next level starts from this optimum (feasible there), with this level's multipliers
-    y0 = Eigen::VectorXd::Zero(above + rows);
-    y0.head(level.qp.n_eq()) = level.qp.y();
-    x0 = z_;
-    z0 = level.qp.z();
+    prev = &level;
   }
-  y_ = t.lift(z_);
+  t.lift(z_, y_);
   return {ok, status, iterations, &y_};
 }
 

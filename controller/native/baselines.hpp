@@ -41,16 +41,16 @@ class JointSpaceMethod {
 
 class WeightedQp final : public JointSpaceMethod {
  public:
-  WeightedQp(const JointSpaceTerms& terms, const std::vector<Task>& tasks, double eps_abs, int max_iter);
+  WeightedQp(JointSpaceTerms& terms, const std::vector<Task>& tasks, double eps_abs, int max_iter);
   void set_weights(const std::vector<double>& task_weights, double contact_weight) override;
   BaselineSolution solve(const Eigen::VectorXd& reference, const Eigen::VectorXd& drift) override;
   void reset() override;
 
  private:
-  const JointSpaceTerms& terms_;
+  JointSpaceTerms& terms_;  // project() uses its scratch
   std::vector<int> task_dims_;
   DenseQp qp_;
-  Eigen::VectorXd sqrt_w_, y_;
+  Eigen::VectorXd sqrt_w_, y_, start_;
   double w_f_ = 1.0, w_tau_ = kTorqueWeight, w_qdd_ = kAccelerationWeight;
   RowMatrix a_, jw_, h_, tz_, sz_, zq_;
   Eigen::VectorXd b_, g_, rw_, t0_, s0_;
@@ -58,7 +58,7 @@ class WeightedQp final : public JointSpaceMethod {
 
 class HierarchicalQp final : public JointSpaceMethod {
  public:
-  HierarchicalQp(const JointSpaceTerms& terms, const std::vector<Task>& tasks, int max_iter);
+  HierarchicalQp(JointSpaceTerms& terms, const std::vector<Task>& tasks, int max_iter);
   void set_weights(const std::vector<double>& task_weights, double contact_weight) override;
   BaselineSolution solve(const Eigen::VectorXd& reference, const Eigen::VectorXd& drift) override;
   void reset() override;
@@ -69,13 +69,14 @@ class HierarchicalQp final : public JointSpaceMethod {
   struct Level {
     int start, stop;  // its rows in the stacked task vector (start = stop: the last level)
     DenseQp qp;
+    Eigen::VectorXd y_start;  // the warm start of its equality multipliers (start entries)
   };
-  const JointSpaceTerms& terms_;
+  JointSpaceTerms& terms_;  // project() uses its scratch
   std::vector<int> task_dims_;
   std::vector<Level> levels_;
-  Eigen::VectorXd sqrt_w_, y_, frozen_, target_, z_, multipliers_;
+  Eigen::VectorXd sqrt_w_, y_, frozen_, target_, z_;
   double w_f_ = 1.0;
-  RowMatrix jw_, h_, a_, tz_, sz_, zq_;
+  RowMatrix jw_, h_, tz_, sz_, zq_;
   Eigen::VectorXd g_, t0_, s0_;
 };
 

@@ -220,7 +220,6 @@ NB_MODULE(_native, m) {
       .def("reset", &wbc::Controller::reset, Release())
       .def("set_weights", &wbc::Controller::set_weights, "task_weights"_a, "contact_weight"_a, Release())
       .def("set_method", &wbc::Controller::set_method, "name"_a, Release())
-      .def_prop_ro("method", &wbc::Controller::method)
       .def("set_baseline_weights", &wbc::Controller::set_baseline_weights, "task_weights"_a, "contact_weight"_a,
            Release())
       .def_prop_ro("hqp_levels", &wbc::Controller::hqp_levels)

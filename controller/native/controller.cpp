@@ -289,8 +289,6 @@ void Controller::set_method(const std::string& name) {
   impl_->rt.set_method(name);
 }
 
-std::string Controller::method() const { return impl_->rt.method(); }
-
 void Controller::set_baseline_weights(const std::vector<double>& task_weights, double contact_weight) {
   std::lock_guard<std::mutex> lock(impl_->rt_mutex);
   impl_->rt.set_baseline_weights(task_weights, contact_weight);

@@ -100,7 +100,6 @@ class Controller {
   void set_gains(int task, double kp, double kv);  // NaN keeps a gain
   // The comparison methods (section V): "proposed", "qp" or "hqp" from the next step on (step.hpp).
   void set_method(const std::string& name);
-  std::string method() const;
   void set_baseline_weights(const std::vector<double>& task_weights, double contact_weight);
   int hqp_levels() const;                    // the HQP's priority levels + its last level (0: no baselines)
   Eigen::VectorXd hqp_level_z(int level) const;  // a level's inequality multipliers after its last good solve

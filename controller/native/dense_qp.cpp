@@ -49,10 +49,9 @@ DenseQp::~DenseQp() = default;
 DenseQp::DenseQp(DenseQp&&) noexcept = default;
 DenseQp& DenseQp::operator=(DenseQp&&) noexcept = default;
 
-DenseSolution DenseQp::solve(const RowMatrix& h, const Eigen::VectorXd& g, const RowMatrix& a,
-                             const Eigen::VectorXd& b, const RowMatrix& c, const Eigen::VectorXd& l,
-                             const Eigen::VectorXd& u, const Eigen::VectorXd& x0, const Eigen::VectorXd& y0,
-                             const Eigen::VectorXd& z0) {
+DenseSolution DenseQp::solve(const MatView& h, const VecView& g, const MatView& a, const VecView& b,
+                             const MatView& c, const VecView& l, const VecView& u, const VecView& x0,
+                             const VecView& y0, const VecView& z0) {
   Impl& q = *impl_;
   pq::dense::QP<double>* qp = q.qp.get();
   if (!q.initialised) {

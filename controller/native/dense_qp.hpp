@@ -13,6 +13,8 @@
 namespace wbc {
 
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using MatView = Eigen::Ref<const RowMatrix>;
+using VecView = Eigen::Ref<const Eigen::VectorXd>;
 // proxsuite's "no bound" (terms.py's INF).
 constexpr double kQpInf = 1e20;
 
@@ -32,9 +34,9 @@ class DenseQp {
 
   // Update every matrix and solve, warm-started from (x0, y0, z0): primal, equality and inequality
   // multipliers (n, n_eq, n_in).
-  DenseSolution solve(const RowMatrix& h, const Eigen::VectorXd& g, const RowMatrix& a, const Eigen::VectorXd& b,
-                      const RowMatrix& c, const Eigen::VectorXd& l, const Eigen::VectorXd& u,
-                      const Eigen::VectorXd& x0, const Eigen::VectorXd& y0, const Eigen::VectorXd& z0);
+  // The arguments are views (proxsuite's own MatRef/VecRef): blocks of the callers' storage pass uncopied.
+  DenseSolution solve(const MatView& h, const VecView& g, const MatView& a, const VecView& b, const MatView& c,
+                      const VecView& l, const VecView& u, const VecView& x0, const VecView& y0, const VecView& z0);
   // The last good solution and its multipliers (zeros before one).
   const Eigen::VectorXd& x() const;
   const Eigen::VectorXd& y() const;

@@ -46,6 +46,7 @@ JointSpaceTerms::JointSpaceTerms(const pinocchio::Model& model, const std::vecto
   q_full_ = Eigen::MatrixXd::Zero(n_var, n_var);
   basis_scaled_ = Eigen::MatrixXd::Zero(n_var, n_z);
   y0_scaled_ = Eigen::VectorXd::Zero(n_var);
+  y_scaled_ = Eigen::VectorXd::Zero(n_var);
   shift_ = Eigen::VectorXd::Zero(n_in);
   scratch_ = Eigen::VectorXd::Zero(n_eq);
 }
@@ -99,12 +100,15 @@ void JointSpaceTerms::reduce() {
   task_offset.noalias() = task_jacobian * y0.head(n);
 }
 
-Eigen::VectorXd JointSpaceTerms::lift(const Eigen::VectorXd& z) const { return y0 + basis * z; }
+void JointSpaceTerms::lift(const Eigen::VectorXd& z, Eigen::VectorXd& y) const {
+  y = y0;
+  y.noalias() += basis * z;
+}
 
-Eigen::VectorXd JointSpaceTerms::project(const Eigen::VectorXd& y) const {
-  Eigen::VectorXd scaled = y;
-  scaled.tail(c) /= kForceUnit;
-  return basis_scaled_.transpose() * (scaled - y0_scaled_);
+void JointSpaceTerms::project(const Eigen::VectorXd& y, Eigen::VectorXd& z) {
+  y_scaled_ = y - y0_scaled_;
+  y_scaled_.tail(c) = y.tail(c) / kForceUnit - y0_scaled_.tail(c);
+  z.noalias() = basis_scaled_.transpose() * y_scaled_;
 }
 
 }  // namespace wbc

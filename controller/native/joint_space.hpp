@@ -33,8 +33,8 @@ class JointSpaceTerms {
   void update(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::VectorXd& h,
               const Eigen::VectorXd& contact_drift, const Eigen::VectorXd& tau_lo, const Eigen::VectorXd& tau_hi);
 
-  Eigen::VectorXd lift(const Eigen::VectorXd& z) const;     // y = y₀ + Z z
-  Eigen::VectorXd project(const Eigen::VectorXd& y) const;  // z = Ẑᵀ (D⁻¹y − ŷ₀): the warm start of y
+  void lift(const Eigen::VectorXd& z, Eigen::VectorXd& y) const;  // y = y₀ + Z z
+  void project(const Eigen::VectorXd& y, Eigen::VectorXd& z);      // z = Ẑᵀ (D⁻¹y − ŷ₀): the warm start of y
   auto torque_map() const { return ineq.bottomRows(k); }    // T (k × n_var)
 
   // sizes: generalised velocities, contact DoF, actuated joints, y, equalities, contact rows, inequalities, z
@@ -65,7 +65,7 @@ class JointSpaceTerms {
   Eigen::HouseholderQR<Eigen::MatrixXd> qr_;
   Eigen::MatrixXd q_full_;    // Q (n_var × n_var)
   Eigen::MatrixXd basis_scaled_;
-  Eigen::VectorXd y0_scaled_, shift_, scratch_;
+  Eigen::VectorXd y0_scaled_, shift_, scratch_, y_scaled_;
 };
 
 }  // namespace wbc

@@ -234,7 +234,6 @@ void RtController::set_method(const std::string& name) {
   } else {
     throw Error("unknown method '" + name + "'; the native core's methods are proposed, qp, hqp");
   }
-  method_ = name;
 }
 
 void RtController::set_baseline_weights(const std::vector<double>& task_weights, double contact_weight) {

@@ -51,7 +51,6 @@ class RtController {
   // whatever snapshot it is given: pinv's too), "qp" (weighted_qp.py) or "hqp" (hqp.py). Throws Error for
   // another name, or for qp/hqp on tasks they do not offer (force tasks, acceleration limits).
   void set_method(const std::string& name);
-  const std::string& method() const { return method_; }
   void set_baseline_weights(const std::vector<double>& task_weights, double contact_weight);
   const HierarchicalQp* hqp() const { return hqp_.get(); }
 
@@ -77,7 +76,7 @@ class RtController {
   std::unique_ptr<WeightedQp> weighted_;
   std::unique_ptr<HierarchicalQp> hqp_;
   JointSpaceMethod* baseline_ = nullptr;   // the active baseline, null for "proposed"
-  std::string method_ = "proposed", unsupported_;
+  std::string unsupported_;               // why this task set has no baselines ("" if it has)
   Eigen::VectorXd tau_lo_;                 // −limit, for the baselines' terms
   Eigen::VectorXd joint_torque_, achieved_, wrench_;  // a baseline tick's Γ(y), ẍ_i and F_c
 

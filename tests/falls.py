@@ -5,9 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Where the fall tests send the CoM [m, world, relative to where it stands]: 0.3 m sideways, far outside
-#: the feet (measured in the loop: the robot is down ~2 s of simulated time after the command).
-FAR_SIDEWAYS = (0.0, 0.3, 0.0)
+#: Where the fall tests send the CoM [m, world, relative to where it stands]: 0.12 m forward, past the toes
+#: (the soles reach 0.075 m). A configuration holds it — the controller's reach check accepts it, as it
+#: refuses 0.3 m sideways, which the arm on the wall cannot reach — but no CoP inside the soles does: the
+#: robot is down ~2 s of simulated time after the command (measured lock-step).
+FAR_FORWARD = (0.12, 0.0, 0.0)
 
 
 def wide_com_workspace(tmp_path: Path) -> Path:

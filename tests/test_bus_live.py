@@ -40,7 +40,7 @@ from tests.bus_harness import (
     stop_controller,
     wait_for,
 )
-from tests.falls import FAR_SIDEWAYS, wide_com_workspace
+from tests.falls import FAR_FORWARD, wide_com_workspace
 
 RATE_HZ = 500.0  # [Hz] the shared controller's state rate: a sample every 2nd tick
 
@@ -122,6 +122,39 @@ def test_a_target_command_moves_the_target_and_the_com_follows(live: Live) -> No
     moved = np.linalg.norm(now["com"] - before["com"])
     assert np.linalg.norm(now["com"] - goal) < 5e-3 and moved > 5e-3, (now["com"], goal, live.tail())
     assert now["last_command_id"] == b"t1"
+
+
+def test_targets_the_robot_cannot_hold_are_refused_with_the_reason(live: Live) -> None:
+    """A right-hand target in its workspace box but beyond the arm (forward, across and low: 7 cm out of
+    reach, tests/test_reach.py), and a trunk orientation past its advertised reach: both refused, nothing
+    changes."""
+    tasks = {t["name"]: t for t in live.ctl.config["tasks"]}
+    lo, hi = tasks["rhand_pos"]["workspace"]["min"], tasks["rhand_pos"]["workspace"]["max"]
+    reach = tasks["trunk_ori"]["orientation_reach"]
+    assert reach["max_rad"] == pytest.approx(0.25) and reach["source"] == "default"
+    before = live.newest()
+    put(
+        live.session,
+        live.ctl,
+        "target",
+        {"task": "rhand_pos", "position": [hi[0], hi[1], lo[2]], "id": "far"},
+    )
+    event = live.event("far")
+    assert event["kind"] == "rejected" and "the target of task 'rhand_pos' cannot be held" in event["message"]
+    w, x, y, z = reach["orientation"]
+    half = np.array([np.cos(0.2), 0.0, 0.0, np.sin(0.2)])  # 0.4 rad about the world z
+    turned = [  # the Hamilton product half ⊗ held
+        half[0] * w - half[3] * z,
+        half[0] * x - half[3] * y,
+        half[0] * y + half[3] * x,
+        half[0] * z + half[3] * w,
+    ]
+    put(live.session, live.ctl, "target", {"task": "trunk_ori", "orientation": turned, "id": "turned"})
+    event = live.event("turned")
+    assert event["kind"] == "rejected" and "from its held orientation" in event["message"], event
+    after = live.newest()
+    for name in ("task.rhand_pos.goal", "task.trunk_ori.goal"):
+        np.testing.assert_array_equal(after[name], before[name], err_msg=name)
 
 
 def test_a_weight_command_changes_the_reported_weight(live: Live) -> None:
@@ -342,7 +375,7 @@ def test_a_fall_is_announced_and_a_reset_brings_the_robot_back_standing(tmp_path
         state = session.declare_subscriber(ctl.keys.state, zenoh.handlers.RingChannel(1))
         standing = newest(ctl, state)
         assert np.isnan(standing["fell_t"]) and standing["fall_cause"] == -1
-        goal = np.asarray(standing["task.com.goal"]) + FAR_SIDEWAYS
+        goal = np.asarray(standing["task.com.goal"]) + FAR_FORWARD
         put(session, ctl, "target", {"task": "com", "position": goal.tolist(), "id": "away"})
         payload = wait_for(events, lambda p: json.loads(p)["kind"] == "fell", 60.0)
         assert payload is not None, "no fell event"

@@ -75,3 +75,20 @@ def test_the_controller_holds_the_backed_off_contacts_and_the_run_keeps_the_pape
         assert held.cop_x == pytest.approx((written.cop_x[0] + b, written.cop_x[1] - b))
         assert held.cop_y == pytest.approx((written.cop_y[0] + b, written.cop_y[1] - b))
         assert held.fz_max == pytest.approx(written.fz_max - ctl.fz_backoff)
+
+
+def test_a_contact_of_its_own_backs_off_by_its_own_amount(tmp_path):
+    """``[[contacts]] cop_backoff`` replaces the controller's for that contact only; too wide, the error
+    names the contact's key."""
+    text = (config_dir() / "scenarios" / "paper-1.toml").read_text()
+    own = tmp_path / "own.toml"
+    own.write_text(text.replace('frame = "lsole"', 'frame = "lsole"\ncop_backoff = 0.005', 1))
+    spec, robot = load_spec(str(own))
+    held = {c.name: c for c in assemble(spec, robot).controller.contacts}
+    assert held["lfoot"].cop_x == pytest.approx((-0.075 + 0.005, 0.075 - 0.005))
+    assert held["rfoot"].cop_x == pytest.approx((-0.075 + 0.0005, 0.075 - 0.0005))
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('frame = "lpalm"', 'frame = "lpalm"\ncop_backoff = 0.006', 1))
+    spec, robot = load_spec(str(bad))
+    with pytest.raises(ConfigError, match=r"contacts\.lhand\.cop_backoff.*must be < 0.005 m"):
+        assemble(spec, robot)

@@ -366,7 +366,7 @@ def recorded(
     return scenario, states
 
 
-MATRICES = ("jbar_c_t", "lambda_c", "jbar_c_t_s", "j_phi", "j_jbar_c", "t_tasks", "t_w", "grasp")
+MATRICES = ("jbar_c_t", "lambda_c", "jbar_c_t_s", "j_phi", "j_jbar_c", "s_phi", "t_tasks", "t_w", "grasp")
 
 
 def assert_same_snapshot(
@@ -383,9 +383,9 @@ def assert_same_snapshot(
     assert len(ours.lambdas) == len(python.lambdas)
     for i, (lam, ref) in enumerate(zip(ours.lambdas, python.lambdas, strict=True)):
         assert_close(lam, ref, SNAPSHOT_TOL, f"{what}: Λ_{i + 1}|p")
-    assert len(ours.qp_terms) == len(python.qp_terms) == 5
+    assert len(ours.qp_terms) == len(python.qp_terms) == 6
     for name, term, ref in zip(
-        ("T", "E", "PE", "EᵀPE", "C_c E"), ours.qp_terms, python.qp_terms, strict=True
+        ("T", "E", "PE", "EᵀPE", "C_c E", "W T"), ours.qp_terms, python.qp_terms, strict=True
     ):
         assert_close(term, ref, SNAPSHOT_TOL, f"{what}: qp {name}")
 
@@ -447,7 +447,7 @@ def test_a_native_snapshot_reads_and_pickles_as_a_dynamics_snapshot(wall_robot: 
     for name in MATRICES:
         np.testing.assert_array_equal(getattr(snap, name), getattr(handle, name))
     np.testing.assert_array_equal(snap.q, wall_robot.standing_q)
-    assert snap.w_rank == handle.w_rank and len(snap.qp_terms) == 5 and len(snap.lambdas) == len(tasks)
+    assert snap.w_rank == handle.w_rank and len(snap.qp_terms) == 6 and len(snap.lambdas) == len(tasks)
     copy = pickle.loads(pickle.dumps(snap))
     assert type(copy) is dynamics.DynamicsSnapshot and copy.native is None
     for f in dataclasses.fields(dynamics.DynamicsSnapshot):

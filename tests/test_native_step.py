@@ -54,6 +54,11 @@ FIELDS = ("torque_raw", "reference", "xdd_opt", "amendment", "errors", "contact_
 WINDOWS = (0, 300, 600, 900, 996)  # first ticks of the recorded runs of 4 ticks
 RUN_S = 1.0
 SCENARIOS = ("paper-1", "paper-2", "paper-3")
+#: The joint-limit rows off (they are on in every shipped scenario): for the tests of the retry and recovery
+#: machinery, which a tick that lets its joint rows go (joint_limits.py) changes by design, and of an active
+#: CoP row, where with the rows the two backends' solves agree to the solver's tolerance, 1.3e-6 N·m, rather
+#: than 1e-8 (tests/test_joint_limits.py checks the rows on both backends against the KKT oracle).
+NO_JOINT_ROWS = "joint_limit_kp = 0.0\n"
 
 
 def early(name: str, folder: Path, extra: str = "") -> Path:
@@ -261,7 +266,7 @@ def test_oracle_4_holds_natively_with_a_com_target_past_the_soles(tmp_path: Path
     """paper-1 with the CoM target 0.12 m forward (the soles reach ±0.075 m): the QP amends the CoM task
     and a sole's CoP row is active; every row holds, the KKT oracle realises the solution, both backends
     agree."""
-    rec = record(early("paper-1", tmp_path), 0.05, {0, 49})
+    rec = record(early("paper-1", tmp_path, NO_JOINT_ROWS), 0.05, {0, 49})
     py, nat = pair(rec.path, rec.ticks[0])
     tick = rec.ticks[49]
     targets = _moved(tick.targets, 0, np.array([0.12, 0.0, 0.0]))
@@ -404,8 +409,8 @@ def test_retry_on_a_fresh_solver_recovery_and_fallback_match_python(tmp_path: Pa
     fails, is retried once on a fresh solver (cold, its own preconditioner), fails again, and the run of
     failures that follows gets RECOVERY_ITERATIONS and the last good ρ: tick by tick as on the Python
     backend. A reset then restores the cap and solves again."""
-    path = early("paper-2", tmp_path / "capped", "qp_max_iter = 4\n")
-    rec = record(early("paper-2", tmp_path), 0.34, set(range(300, 340)) | {0})
+    path = early("paper-2", tmp_path / "capped", "qp_max_iter = 4\n" + NO_JOINT_ROWS)
+    rec = record(early("paper-2", tmp_path, NO_JOINT_ROWS), 0.34, set(range(300, 340)) | {0})
     py, nat = pair(path, rec.ticks[0])
     statuses = []
     for t in range(300, 340):
@@ -429,8 +434,8 @@ def test_renewed_solver_matches_python(tmp_path: Path) -> None:
     """The soft deadline's re-solve (WholeBodyController.renew_solver): after a run of capped failures the
     next solve runs on a fresh solver at the full cap with no second retry inside it, keeping the last good
     ρ as its fallback — tick by tick as on the Python backend, then back to warm-started ticks."""
-    path = early("paper-2", tmp_path / "capped", "qp_max_iter = 4\n")
-    rec = record(early("paper-2", tmp_path), 0.34, set(range(300, 330)) | {0})
+    path = early("paper-2", tmp_path / "capped", "qp_max_iter = 4\n" + NO_JOINT_ROWS)
+    rec = record(early("paper-2", tmp_path, NO_JOINT_ROWS), 0.34, set(range(300, 330)) | {0})
     py, nat = pair(path, rec.ticks[0])
     for t in range(300, 320):  # into the run of failures
         tick = rec.ticks[t]

@@ -139,7 +139,8 @@ def test_paper_3_matches_table_2() -> None:
 MALFORMED = [
     # (id, text, frames, key path, what the message must say is allowed)
     ("unknown key", variant("priority = 1\n", "priority = 1\nkpp = 3.0\n"), None, "tasks[0].kpp",
-     "allowed keys are: accel_limit, amend, axes, frame, kind, kp, kv, name, priority, weight, workspace"),
+     "allowed keys are: accel_limit, amend, axes, frame, kind, kp, kv, name, orientation_reach, priority, "
+     "weight, workspace"),
     ("unknown kind", variant('kind = "position"', 'kind = "positon"'), None, "tasks[1].kind",
      "allowed values are: com, position, orientation, pose, com_orientation, posture, force"),
     ("unknown frame", variant('frame = "rhand"', 'frame = "rhnad"'), FRAMES, "tasks[1].frame",

@@ -3,10 +3,11 @@ at the fall, the Reset button under the banner that brings the robot back standi
 saying how much slower than real time the controller runs, and why.
 
 As test_web.py: a real controller process (its own session, a free loopback port) running a scenario in
-which a CoM target 0.3 m sideways is accepted (tests/falls.py), the real studio, Debian Chromium; the
-controller's state is read back with this test's own Zenoh client, never through the studio. The slowdown
-test runs a second controller allowed no older snapshot than its own state's (``--max-snapshot-age 0``):
-every tick waits for the non-RT side, so it is slower than real time whatever the machine.
+which a CoM target 0.12 m forward, past the toes, is accepted (tests/falls.py), the real studio, Debian
+Chromium; the controller's state is read back with this test's own Zenoh client, never through the studio.
+The slowdown test runs a second controller allowed no older snapshot than its own state's
+(``--max-snapshot-age 0``): every tick waits for the non-RT side, so it is slower than real time whatever
+the machine.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from controller.runtime.slowdown import CAUSES
 from server.app import StudioApp, connected_studio
 from server.browser import SMALL_VIEWPORT, chromium, open_live_page
 from server.plots import SAMPLE_S
-from tests.falls import FAR_SIDEWAYS, wide_com_workspace
+from tests.falls import FAR_FORWARD, wide_com_workspace
 from tests.test_web import ROBOT, Probe, _require_browser
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -102,7 +103,7 @@ def test_a_fall_shows_its_banner_freezes_the_plots_and_reset_brings_the_robot_ba
     standing = probe.latest()
     assert np.isnan(standing["fell_t"])
     assert page.get_by_text("The robot fell", exact=False).count() == 0
-    goal = np.asarray(standing["task.com.goal"]) + FAR_SIDEWAYS
+    goal = np.asarray(standing["task.com.goal"]) + FAR_FORWARD
     body = json.dumps({"task": "com", "position": goal.tolist(), "id": "away"})
     probe.session.put(f"wbc/{ROBOT}/cmd/target", body)
     down = probe.wait_for(lambda r: np.isfinite(r["fell_t"]), 120.0, "the fall")

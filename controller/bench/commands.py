@@ -1,6 +1,6 @@
 """The benchmark subcommands of ``wbc-studio``: ``bench``, ``compare``, ``checks``, ``contact-probe``,
-``bus-bench``, ``load-bench``, ``encode-bench`` and ``loop-bench`` — their arguments and what each prints
-(``controller/cli.py`` hands them over; each measurement lives in its own module of this package)."""
+``soak``, ``bus-bench``, ``load-bench``, ``encode-bench`` and ``loop-bench`` — their arguments and what
+each prints (``controller/cli.py`` hands them over; each measurement lives in its own module here)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ from controller.errors import WbcError
 
 #: The subcommands this module runs.
 COMMANDS = (
-    "bench", "compare", "checks", "contact-probe", "bus-bench", "load-bench", "encode-bench", "loop-bench"
+    "bench", "compare", "checks", "contact-probe", "soak", "bus-bench", "load-bench", "encode-bench",
+    "loop-bench",
 )  # fmt: skip
 
 
@@ -68,6 +69,15 @@ def add_parsers(
     cp.add_argument("--to", dest="t_to", type=float, required=True, help="window end, the run's end [s]")
     cp.add_argument("--every", type=int, default=10, help="record every N-th tick (default: 10)")
     cp.add_argument("--out", type=Path, default=Path("runs/contact-probe"), help="output directory")
+    so = sub.add_parser(
+        "soak", help="random accepted targets for every commandable task, lock-step: does the robot stay up"
+    )
+    so.add_argument("--scenario", default="paper-1", help="scenario name or path (default: paper-1)")
+    so.add_argument("--seconds", type=float, default=120.0, help="simulated time [s] (default: 120)")
+    so.add_argument("--seed", type=int, default=0, help="seed of the targets and their times (default: 0)")
+    so.add_argument("--only", help="comma-separated tasks or task.part (e.g. com,rhand_ori.orientation)")
+    so.add_argument("--backend", choices=backends, help=backend_help)
+    so.add_argument("--out", type=Path, default=Path("runs/soak"), help="output directory")
     bb = sub.add_parser(
         "bus-bench", help="late ticks with the state published vs not, one run: bus_bench.json"
     )
@@ -94,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
         "compare": _compare,
         "checks": _checks,
         "contact-probe": _contact_probe,
+        "soak": _soak,
         "bus-bench": _bus_bench,
         "load-bench": _load_bench,
         "encode-bench": _encode_bench,
@@ -265,3 +276,18 @@ def _contact_probe(args: argparse.Namespace) -> int:
     drifts = ", ".join(f"{n} {v:.4f} rad" for n, v in worst.items())
     print(f"{len(result['samples'])} samples; largest contact-site rotation: {drifts}; wrote {path}")
     return 0
+
+
+def _soak(args: argparse.Namespace) -> int:
+    from controller.bench.soak import soak, write_soak
+
+    only = tuple(n for n in (args.only or "").split(",") if n)
+    result = soak(args.scenario, args.seconds, args.seed, args.backend, only)
+    path = write_soak(result, args.out)
+    fall = result["fall"]
+    verdict = "stood" if fall is None else f"fell at t = {fall['t_s']:.2f} s ({fall['cause']})"
+    print(
+        f"{result['accepted']} targets accepted, {result['rejected']} rejected; the robot {verdict}; "
+        f"{result['qp_failures']} QP failures; wrote {path}"
+    )
+    return 0 if fall is None and result["qp_failures"] == 0 else 1

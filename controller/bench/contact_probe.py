@@ -79,13 +79,7 @@ def probe(scenario: str, t_from: float, t_to: float, every: int = 1) -> dict[str
                 "drift_rad": _rotation_angle(rotation.T @ data.site_xmat[site].reshape(3, 3)),
                 "mujoco_contacts": touching.count(body),
             }
-        limits = sorted(
-            {
-                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(data.efc_id[i]))
-                for i in range(data.nefc)
-                if data.efc_type[i] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT
-            }
-        )
+        limits = sim.active_joint_limits()
         samples.append(
             {"t": round(state.t, 6), "qp_ok": out.qp_ok, "joint_limits": limits, "contacts": contacts}
         )

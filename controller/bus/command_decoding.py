@@ -163,6 +163,17 @@ def _target(obj: Mapping[str, Any], cid: str, catalog: Catalog) -> TargetCommand
                 f"a unit quaternion (w, x, y, z), ‖q‖ = 1 ± {QUATERNION_TOLERANCE:g}",
             )
         orientation = tuple(c / norm for c in quat)
+        if entry.orientation_reach is not None:
+            centre, reach = entry.orientation_reach
+            angle = 2.0 * math.acos(
+                min(1.0, abs(sum(a * b for a, b in zip(centre, orientation, strict=True))))
+            )
+            if angle > reach:
+                held = ", ".join(f"{c:.4f}" for c in centre)
+                raise _Invalid(
+                    f"orientation of task {name!r} is {angle:.3f} rad from its held orientation",
+                    f"within {reach:.3f} rad of (w, x, y, z) = ({held}) (world)",
+                )
     return TargetCommand(cid, name, position, orientation)
 
 

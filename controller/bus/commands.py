@@ -32,6 +32,59 @@ from controller.runtime.loop_options import Command, LoopContext
 from controller.runtime.reset import stand
 from controller.scenarios.assembly import Assembly
 from controller.scenarios.spec import WeightSet
+from controller.wbc.reach import ReachCheck
+from controller.wbc.tasks import Task
+
+#: How far inside the joint-limit rows' margin an accepted target keeps every joint [rad]. Measured with
+#: ``wbc-studio soak``: targets whose configuration put the left hip-yaw joint on the rows' margin held
+#: kinematically, but the robot's motion then pressed the joint against its rows until they could not be met.
+REACH_MARGIN_RAD = 0.05
+
+
+class TargetRefused(WbcError):
+    """A valid target the robot cannot hold with the other tasks' goals (``reach.py``): refused unapplied."""
+
+
+class TargetGate:
+    """The reach check (``controller/wbc/reach.py``) of commanded targets: the new goal of one task with
+    every other checked task's current goal (``TargetGenerator.goal``), from a recent configuration."""
+
+    def __init__(self, asm: Assembly) -> None:
+        robot, settings = asm.robot, asm.controller.settings
+        margin = REACH_MARGIN_RAD + (settings.joint_limit_margin if settings.joint_limit_kp > 0.0 else 0.0)
+        self.asm = asm
+        self.check = ReachCheck(robot.pin_model, asm.tasks, asm.contacts, robot.joint_names, margin)
+        self._index = {t.name: i for i, t in enumerate(asm.tasks)}
+        self._checked = [self._index[t.name] for t in self.check.tasks]
+
+    def refusal(self, q: np.ndarray, msg: TargetCommand) -> str | None:
+        """Why the target of ``msg`` cannot be held from configuration q (nq,), or None if it can."""
+        index = self._index[msg.task]
+        if index not in self._checked:
+            return None
+        new = target_goal(self.asm.tasks[index], msg)
+        goals = []
+        for i in self._checked:
+            current = self.asm.targets.goal(i)
+            goals.append(
+                current
+                if i != index
+                else tuple(c if g is None else g for c, g in zip(current, new, strict=True))
+            )
+        unreachable = self.check.check(q, goals)
+        return None if unreachable is None else unreachable.sentence(msg.task)
+
+
+def target_goal(task: Task, msg: TargetCommand) -> list[np.ndarray | None]:
+    """The goal of :meth:`TargetGenerator.set_goal` for a validated target of ``task``: per part, the position
+    (3,) [m], the rotation (3, 3) from the quaternion, or None where the message leaves the part as it is."""
+    goal: list[np.ndarray | None] = [None] * len(task.parts)
+    for i, part in enumerate(task.parts):
+        if part.rotational and msg.orientation is not None:
+            goal[i] = rotation_from_wxyz(np.asarray(msg.orientation))
+        elif not part.rotational and msg.position is not None and task.kind != "posture":
+            goal[i] = np.asarray(msg.position, dtype=float)
+    return goal
 
 
 class CommandBuilder:
@@ -40,13 +93,23 @@ class CommandBuilder:
     def __init__(self, asm: Assembly, live: LiveSettings, presets: Mapping[str, WeightSet]) -> None:
         self.asm = asm
         self.live = live
+        self.gate = TargetGate(asm)
         self.presets = dict(presets)
         self._index = {t.name: i for i, t in enumerate(asm.tasks)}
 
     def build(self, msg: CommandMessage) -> Command:
-        """The loop command of a validated message (bus thread)."""
+        """The loop command of a validated message (bus thread).
+
+        Raises:
+            TargetRefused: For a target the robot cannot hold (checked from the configuration of the
+                latest tick, ``LiveSettings.configuration``).
+        """
         apply: Callable[[LoopContext], str]
         if isinstance(msg, TargetCommand):
+            q = self.live.configuration
+            reason = None if q is None else self.gate.refusal(q, msg)
+            if reason is not None:
+                raise TargetRefused(reason)
             apply = self._target(msg)
         elif isinstance(msg, WeightCommand):
             apply = self._weight(msg)
@@ -75,13 +138,7 @@ class CommandBuilder:
     # ---- the kinds ------------------------------------------------------------------------------------
     def _target(self, msg: TargetCommand) -> Callable[[LoopContext], str]:
         index = self._index[msg.task]
-        task = self.asm.tasks[index]
-        goal: list[np.ndarray | None] = [None] * len(task.parts)
-        for i, part in enumerate(task.parts):
-            if part.rotational and msg.orientation is not None:
-                goal[i] = rotation_from_wxyz(np.asarray(msg.orientation))
-            elif not part.rotational and msg.position is not None and task.kind != "posture":
-                goal[i] = np.asarray(msg.position, dtype=float)
+        goal = target_goal(self.asm.tasks[index], msg)
 
         def apply(ctx: LoopContext) -> str:
             duration = ctx.targets.set_goal(index, goal, ctx.sim.time)

@@ -56,7 +56,15 @@ from controller.wbc.tasks import COM_KINDS, TaskTarget
 #: the palm held) topple the robot. Scenario files open it with a task's ``workspace``.
 COM_REACH_BELOW_M = np.array([0.05, 0.05, 0.05])
 COM_REACH_ABOVE_M = np.array([0.05, 0.05, 0.01])
-DEFAULT_FRAME_REACH_M = 0.30  # [m] for frame positions (hands, feet, pose tasks)
+#: The default box of frame positions (hands, feet, pose tasks): ± this around the initial position [m].
+#: Measured with ``wbc-studio soak`` on scenario #1: with ±0.30 m, 5 of 6 two-minute runs fell (the right
+#: hand stretched across to the wall's side, near-singular, then a torso move); with ±0.15 m, see
+#: docs/contacts.md. Targets the robot cannot hold are refused besides (``commands.TargetGate``).
+DEFAULT_FRAME_REACH_M = 0.15
+#: How far an orientation target may turn from the task's held orientation [rad], by default; scenario files
+#: open it per task with ``orientation_reach``. Measured with ``wbc-studio soak`` on scenario #1: trunk and
+#: torso targets up to 0.5 rad stalled the QP (200 iterations) and toppled the robot.
+DEFAULT_ORIENTATION_REACH_RAD = 0.25
 #: What a CoM target keeps from the edge of the feet's CoP box beyond the glide's own CoP shift [m].
 COM_SUPPORT_SLACK_M = 0.005
 
@@ -114,6 +122,26 @@ def workspaces(
     return boxes
 
 
+def orientation_reaches(
+    asm: Assembly, held: Sequence[TaskTarget]
+) -> list[tuple[tuple[float, ...], float] | None]:
+    """Per task with an orientation part: (its held orientation (w, x, y, z), the reach [rad]) that
+    orientation targets must stay within; None for the others."""
+    out: list[tuple[tuple[float, ...], float] | None] = []
+    specs = {t.name: t for t in asm.spec.tasks}
+    for task, target in zip(asm.tasks, held, strict=True):
+        part = _orientation_part(task)
+        if part is None:
+            out.append(None)
+            continue
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(target.values[part], dtype=float).ravel())
+        spec = specs.get(task.name)
+        reach = spec.orientation_reach if spec is not None else None
+        out.append((tuple(quat.tolist()), DEFAULT_ORIENTATION_REACH_RAD if reach is None else reach))
+    return out
+
+
 def _support_xy(asm: Assembly, com_z: float) -> tuple[np.ndarray, np.ndarray] | None:
     """The x, y box a CoM target may take (see the module docstring), or None without a contact on the ground.
     Uses the controller's RT kinematics, which is at the held state when the config is built."""
@@ -139,8 +167,10 @@ def _orientation_part(task: Any) -> int | None:
 def catalog(asm: Assembly, held: Sequence[TaskTarget]) -> Catalog:
     """What commands may refer to, for :func:`controller.bus.command_decoding.decode_command`."""
     entries = tuple(
-        TaskEntry(t.name, _position_part(t), _orientation_part(t), box)
-        for t, box in zip(asm.tasks, workspaces(asm, held), strict=True)
+        TaskEntry(t.name, _position_part(t), _orientation_part(t), box, reach)
+        for t, box, reach in zip(
+            asm.tasks, workspaces(asm, held), orientation_reaches(asm, held), strict=True
+        )
     )
     return Catalog(entries, tuple(presets(asm)), methods(asm), asm.spec.name, tuple(scenario_names()))
 
@@ -185,9 +215,10 @@ def config_reply(
     robot, spec = asm.robot, asm.spec
     keys = Keys(robot.name)
     boxes = workspaces(asm, held)
+    reaches = orientation_reaches(asm, held)
     specs = {t.name: t for t in spec.tasks}
     tasks = []
-    for task, weight, box in zip(asm.tasks, weights, boxes, strict=True):
+    for task, weight, box, reach in zip(asm.tasks, weights, boxes, reaches, strict=True):
         tspec = specs.get(task.name)
         commandable = [
             name
@@ -215,6 +246,15 @@ def config_reply(
                     "min": list(box[0]),
                     "max": list(box[1]),
                     "source": "scenario" if tspec is not None and tspec.workspace is not None else "default",
+                },
+                "orientation_reach": None
+                if reach is None
+                else {
+                    "orientation": list(reach[0]),
+                    "max_rad": reach[1],
+                    "source": "scenario"
+                    if tspec is not None and tspec.orientation_reach is not None
+                    else "default",
                 },
             }
         )

@@ -11,6 +11,8 @@ import queue
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Outcome:
@@ -50,6 +52,9 @@ class LiveSettings:
         self.commands_applied = 0  # commands applied so far
         self.refused = 0  # validated commands the RT side could not apply
         self.last_id = b""  # UTF-8 id of the last applied command
+        #: q (nq,) of the latest tick, set by the RT thread (a fresh array each tick, replaced, never written
+        #: into): where the bus thread's reach check of a target starts (``commands.TargetGate``).
+        self.configuration: np.ndarray | None = None
         #: Outcomes of applied or refused commands, for the bus thread to publish as events.
         self.outcomes: queue.SimpleQueue[Outcome] = queue.SimpleQueue()
 

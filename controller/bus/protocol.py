@@ -87,12 +87,15 @@ class TaskEntry:
         position_part: Index of the task's position part (CoM or frame origin), or None.
         orientation_part: Index of its orientation part, or None.
         workspace: World box (lo (3,), hi (3,)) [m] that position targets must lie in, or None.
+        orientation_reach: (held orientation (w, x, y, z), angle [rad]): orientation targets must lie within
+            that angle of the held orientation; None accepts any orientation.
     """
 
     name: str
     position_part: int | None
     orientation_part: int | None
     workspace: tuple[tuple[float, ...], tuple[float, ...]] | None
+    orientation_reach: tuple[tuple[float, ...], float] | None = None
 
 
 @dataclass(frozen=True)

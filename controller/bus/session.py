@@ -30,7 +30,7 @@ from typing import Any
 import zenoh
 
 from controller.bus.command_decoding import decode_command
-from controller.bus.commands import CommandBuilder
+from controller.bus.commands import CommandBuilder, TargetRefused
 from controller.bus.live import LiveSettings
 from controller.bus.protocol import Catalog, Keys, Rejection, encode_event, event, fall_event
 from controller.bus.state_record import StateEncoder
@@ -157,6 +157,7 @@ class Bus:
         """Per-tick hook: publish the state every ``state_every`` ticks."""
         if not info.output.qp_ok:
             self._qp_failures += 1
+        self.live.configuration = info.state.q  # the reach check's start (commands.TargetGate)
         if info.tick % self.state_every or not self.publishing:
             return
         start = time.perf_counter_ns()
@@ -260,6 +261,10 @@ class Bus:
             return
         try:
             command = self.builder.build(decoded)
+        except TargetRefused as exc:  # valid, but not holdable with the other targets: nothing changes
+            self.rejected += 1
+            self.publish_event(event("rejected", decoded.kind, decoded.id, str(exc)))
+            return
         except Exception as exc:  # a validated command that cannot be built: report, never die
             self.rejected += 1
             self.publish_event(event("rejected", decoded.kind, decoded.id, f"cannot apply: {exc}"))

@@ -104,7 +104,10 @@ NB_MODULE(_native, m) {
       .def_rw("qp_eps_abs", &wbc::Settings::qp_eps_abs)
       .def_rw("qp_max_iter", &wbc::Settings::qp_max_iter)
       .def_rw("capture_gain", &wbc::Settings::capture_gain)
-      .def_rw("capture_margin", &wbc::Settings::capture_margin);
+      .def_rw("capture_margin", &wbc::Settings::capture_margin)
+      .def_rw("joint_limit_kp", &wbc::Settings::joint_limit_kp)
+      .def_rw("joint_limit_kv", &wbc::Settings::joint_limit_kv)
+      .def_rw("joint_limit_margin", &wbc::Settings::joint_limit_margin);
 
   nb::class_<wbc::ControllerSpec>(m, "ControllerSpec")
       .def(nb::init<>())
@@ -112,6 +115,8 @@ NB_MODULE(_native, m) {
       .def_rw("tasks", &wbc::ControllerSpec::tasks)
       .def_rw("contacts", &wbc::ControllerSpec::contacts)
       .def_rw("torque_limit", &wbc::ControllerSpec::torque_limit)
+      .def_rw("joint_lower", &wbc::ControllerSpec::joint_lower)
+      .def_rw("joint_upper", &wbc::ControllerSpec::joint_upper)
       .def_rw("task_weights", &wbc::ControllerSpec::task_weights)
       .def_rw("contact_weight", &wbc::ControllerSpec::contact_weight)
       .def_rw("settings", &wbc::ControllerSpec::settings);
@@ -152,6 +157,7 @@ NB_MODULE(_native, m) {
       .def_rw("jbar_c_t_s", &Snapshot::jbar_c_t_s)
       .def_rw("j_phi", &Snapshot::j_phi)
       .def_rw("j_jbar_c", &Snapshot::j_jbar_c)
+      .def_rw("s_phi", &Snapshot::s_phi)
       .def_rw("t_tasks", &Snapshot::t_tasks)
       .def_rw("t_w", &Snapshot::t_w)
       .def_rw("grasp", &Snapshot::grasp)
@@ -165,7 +171,8 @@ NB_MODULE(_native, m) {
       .def_prop_ro("e", [](const Snapshot& s) { return s.qp_terms.e; })
       .def_prop_ro("pe", [](const Snapshot& s) { return s.qp_terms.pe; })
       .def_prop_ro("epe", [](const Snapshot& s) { return s.qp_terms.epe; })
-      .def_prop_ro("c_contact", [](const Snapshot& s) { return s.qp_terms.c_contact; });
+      .def_prop_ro("c_contact", [](const Snapshot& s) { return s.qp_terms.c_contact; })
+      .def_prop_ro("wt", [](const Snapshot& s) { return s.qp_terms.wt; });
 
   nb::class_<wbc::StepInfo>(m, "StepInfo")
       .def_ro("qp_ok", &wbc::StepInfo::qp_ok)
@@ -234,6 +241,7 @@ NB_MODULE(_native, m) {
       .def("qp_problem", &wbc::Controller::qp_problem, Release())
       .def_prop_ro("qp_n_var", &wbc::Controller::qp_n_var)
       .def_prop_ro("qp_retries", &wbc::Controller::qp_retries)
+      .def_prop_ro("qp_joint_relaxations", &wbc::Controller::qp_joint_relaxations)
       .def_prop_ro("qp_cost_scale", &wbc::Controller::qp_cost_scale);
 
   // ---- native-snapshot: linalg.hpp and priority.hpp as module functions, for the tests that compare them

@@ -320,6 +320,7 @@ QpProblem Controller::qp_problem() const { return impl_->rt.qp().problem(); }
 Eigen::VectorXd Controller::qp_rho() const { return impl_->rt.qp().result().rho; }
 int Controller::qp_n_var() const { return impl_->rt.qp().n_var(); }
 int Controller::qp_retries() const { return impl_->rt.qp().retries(); }
+int Controller::qp_joint_relaxations() const { return impl_->rt.qp().joint_relaxations(); }
 double Controller::qp_cost_scale() const { return impl_->rt.qp().cost_scale(); }
 
 Controller::RtView Controller::rt_view() const {

@@ -114,6 +114,7 @@ class Controller {
   Eigen::VectorXd qp_rho() const;  // the decision variables of the last solve (the last good ρ on a failure)
   int qp_n_var() const;
   int qp_retries() const;
+  int qp_joint_relaxations() const;
   double qp_cost_scale() const;
 
   // ---- the RT side for the library's own readers after a tick (state_encoder.cpp), locked while in view

@@ -176,6 +176,7 @@ SnapshotPtr compute_snapshot(Kinematics& kin, TaskStack& stack, const std::vecto
   snap->q = q;
   snap->task_bounds = bounds;
   rows_times(ws.j_all, ws.unit, ws.jbar_c, snap->j_jbar_c);
+  snap->s_phi = ws.phi.bottomRows(k);
   snap->t_tasks = std::move(ws.maps.t_all);
   snap->lambdas = std::move(ws.maps.lambdas);
   snap->task_full_rank = ws.maps.full_rank;

@@ -90,6 +90,7 @@ struct TaskOrientedQp::Impl {
   bool literal = false;           // wrench_cost "literal": χ_{m+1} on S_f F_c^opt
   bool has_force_task = false;
   int n_task_rows = 0, n_a = 0, n_c = 0, n_var = 0, n_eq = 0, n_in = 0, n_cc = 0, k = 0;
+  int n_joint = 0;  // joint-limit rows (k or 0), right below the torque rows
   int max_iter = 200;
   Eigen::VectorXd tau_lo, tau_hi;  // Γ_min, Γ_max (k,) [N·m]
 
@@ -111,7 +112,7 @@ struct TaskOrientedQp::Impl {
   bool g_wrench = false;           // g += h_{m+1} Eᵀ S_fᵀ S_f f₀ ("resulting")
 
   // ---- per tick
-  Eigen::VectorXd u0, gamma0, f0, ref_amend, x_prev;
+  Eigen::VectorXd u0, gamma0, f0, qdd0, ref_amend, x_prev;
   QpResult result;
 
   // ---- the solver
@@ -120,6 +121,7 @@ struct TaskOrientedQp::Impl {
   bool solved_last = true;
   bool renewed = false;  // the next solve runs on a solver renew() made fresh
   int retries = 0;
+  int joint_relaxations = 0;  // ticks solved with the joint-limit rows let go (qp.py's joint_relaxations)
 
   Impl(int n_var_, int n_eq_, int n_in_) : qp(n_var_, n_eq_, n_in_) {}
 
@@ -128,7 +130,9 @@ struct TaskOrientedQp::Impl {
     if (snap->t_tasks.rows() != k || snap->t_tasks.cols() != n_task_rows || snap->t_w.cols() != n_c ||
         snap->jbar_c_t_s.rows() != n_c || snap->jbar_c_t.rows() != n_c || snap->lambda_c.rows() != n_c ||
         snap->grasp.cols() != n_c ||
-        (snap->has_qp_terms && (snap->qp_terms.t_rho.cols() != n_var || snap->qp_terms.c_contact.rows() != n_cc)))
+        (n_joint > 0 && (snap->s_phi.rows() != k || snap->s_phi.cols() != k + 6)) ||
+        (snap->has_qp_terms && (snap->qp_terms.t_rho.cols() != n_var || snap->qp_terms.c_contact.rows() != n_cc ||
+                                (n_joint > 0 && snap->qp_terms.wt.rows() != k))))
       throw Error("the snapshot's matrices do not fit this QP's tasks and contacts");
   }
 
@@ -171,7 +175,8 @@ struct TaskOrientedQp::Impl {
     }
     if (n_c > 0) a.rightCols(n_c) = snap->grasp;  // G F_c^opt = 0 (eq. 14)
     c.topRows(n_cc) = t.c_contact;                 // C_c F_c(ρ) ≤ d_c (eq. 15)
-    c.middleRows(n_cc, k) = t.t_rho;               // Γ_min ≤ Γ(ρ) ≤ Γ_max; the rows below are constant
+    c.middleRows(n_cc, k) = t.t_rho;               // Γ_min ≤ Γ(ρ) ≤ Γ_max
+    if (n_joint > 0) c.middleRows(n_cc + k, n_joint) = t.wt;  // q̈_min ≤ W T ρ + q̈₀ ≤ q̈_max; the rows below are constant
     snapshot = snap;
   }
 
@@ -207,7 +212,7 @@ struct TaskOrientedQp::Impl {
 TaskOrientedQp::TaskOrientedQp(const std::vector<Task>& tasks, const std::vector<PlaneContact>& contacts,
                                const Eigen::VectorXd& torque_lower, const Eigen::VectorXd& torque_upper,
                                const std::string& wrench_cost, const std::string& wrench_scale, double eps_abs,
-                               int max_iter, const std::vector<int>& bounded_rows) {
+                               int max_iter, const std::vector<int>& bounded_rows, bool joint_rows) {
   if (wrench_cost != "resulting" && wrench_cost != "literal")
     throw std::invalid_argument("unknown wrench_cost '" + wrench_cost + "'; allowed: resulting, literal");
   if (torque_lower.size() != torque_upper.size())
@@ -261,7 +266,8 @@ TaskOrientedQp::TaskOrientedQp(const std::vector<Task>& tasks, const std::vector
   }
   const int n_var = n_a + n_c;
   const int n_eq = n_c > 0 ? 6 : 0;
-  const int n_in = n_cc + k + static_cast<int>(limit_rows.size() + bounded.size());
+  const int n_joint = joint_rows ? k : 0;
+  const int n_in = n_cc + k + n_joint + static_cast<int>(limit_rows.size() + bounded.size());
 
   impl_ = std::make_unique<Impl>(n_var, n_eq, n_in);
   Impl& q = *impl_;
@@ -284,6 +290,7 @@ TaskOrientedQp::TaskOrientedQp(const std::vector<Task>& tasks, const std::vector
   q.n_in = n_in;
   q.n_cc = n_cc;
   q.k = k;
+  q.n_joint = n_joint;
   q.max_iter = max_iter;
   q.tau_lo = torque_lower;
   q.tau_hi = torque_upper;
@@ -297,9 +304,9 @@ TaskOrientedQp::TaskOrientedQp(const std::vector<Task>& tasks, const std::vector
   q.b = Eigen::VectorXd::Zero(n_eq);
   q.l = Eigen::VectorXd::Constant(n_in, -kInf);
   q.u = Eigen::VectorXd::Constant(n_in, kInf);
-  // The rows of C below the contact and torque rows select single variables and never change: the constant
-  // acceleration limits |ẍ_i^opt| ≤ ẍ_i^max, then the per-tick bounded rows (only their l, u change).
-  const int n0 = n_cc + k;
+  // The rows of C below the contact, torque and joint rows select single variables and never change: the
+  // constant acceleration limits |ẍ_i^opt| ≤ ẍ_i^max, then the per-tick bounded rows (only their l, u change).
+  const int n0 = n_cc + k + n_joint;
   for (std::size_t i = 0; i < limit_rows.size(); ++i) {
     const int row = n0 + static_cast<int>(i);
     q.u[row] = limit_vals[i];
@@ -311,6 +318,7 @@ TaskOrientedQp::TaskOrientedQp(const std::vector<Task>& tasks, const std::vector
   q.u0.setZero(n_task_rows);
   q.gamma0.setZero(k);
   q.f0.setZero(n_c);
+  q.qdd0.setZero(n_joint);
   q.ref_amend.setZero(n_a);
   q.x_prev.setZero(n_var);
   q.result.rho.setZero(n_var);
@@ -364,13 +372,15 @@ void TaskOrientedQp::prepare(const SnapshotPtr& snap) {
 
 const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& reference, const ConstRef& drift,
                                       const ConstRef& h, const ConstRef& contact_drift, const ConstRef& row_lower,
-                                      const ConstRef& row_upper) {
+                                      const ConstRef& row_upper, const ConstRef& qdd_lower,
+                                      const ConstRef& qdd_upper) {
   Impl& q = *impl_;
   q.check_snapshot(snap);
   const auto nb = static_cast<Eigen::Index>(q.bounded.size());
   if (reference.size() != q.n_task_rows || drift.size() != q.n_task_rows || contact_drift.size() != q.n_c ||
       h.size() != q.k + 6 || (row_lower.size() != 0 && row_lower.size() != nb) ||
-      (row_upper.size() != 0 && row_upper.size() != nb))
+      (row_upper.size() != 0 && row_upper.size() != nb) || (qdd_lower.size() != 0 && qdd_lower.size() != q.n_joint) ||
+      (qdd_upper.size() != 0 && qdd_upper.size() != q.n_joint))
     throw Error("the QP's vectors do not fit its tasks and contacts");
   const bool new_matrices = snap.get() != q.snapshot.get() || q.weights_changed;
   if (new_matrices) q.update_matrices(snap);
@@ -395,6 +405,14 @@ const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& r
   q.u.head(q.n_cc).noalias() -= q.terms.cc * q.f0;
   q.u.segment(q.n_cc, q.k) = q.tau_hi - q.gamma0;
   q.l.segment(q.n_cc, q.k) = q.tau_lo - q.gamma0;
+  if (q.n_joint > 0) {  // S q̈(ρ) = W T ρ + q̈₀, q̈₀ = W γ₀ − S Φ h − S J̄_c J̇_c q̇
+    q.qdd0.noalias() = s.s_phi.rightCols(q.k) * q.gamma0;
+    q.qdd0.noalias() -= s.s_phi * h;
+    q.qdd0.noalias() -= s.jbar_c_t_s.transpose() * contact_drift;
+    const Eigen::Index j0 = q.n_cc + q.k;
+    if (qdd_upper.size()) q.u.segment(j0, q.n_joint) = qdd_upper - q.qdd0; else q.u.segment(j0, q.n_joint).setConstant(kInf);
+    if (qdd_lower.size()) q.l.segment(j0, q.n_joint) = qdd_lower - q.qdd0; else q.l.segment(j0, q.n_joint).setConstant(-kInf);
+  }
   if (nb > 0) {
     if (row_lower.size()) q.l.tail(nb) = row_lower; else q.l.tail(nb).setConstant(-kInf);
     if (row_upper.size()) q.u.tail(nb) = row_upper; else q.u.tail(nb).setConstant(kInf);
@@ -417,6 +435,17 @@ const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& r
     // computed for this very problem (qp.py: 5 iterations where 200 failed).
     ++q.retries;
     q.make_fresh();
+    qp.init(q.h, q.g, q.a, q.b, q.c, q.l, q.u);
+    qp.solve();
+  }
+  if (!solved(qp.results.info.status) && q.n_joint > 0) {
+    // The joint-limit rows demand a deceleration the torque limits and the contacts cannot give: let them go
+    // for this tick, on a fresh solver at the full iteration cap (qp.py: MuJoCo's own limit then stops the joint).
+    ++q.joint_relaxations;
+    q.l.segment(q.n_cc + q.k, q.n_joint).setConstant(-kInf);
+    q.u.segment(q.n_cc + q.k, q.n_joint).setConstant(kInf);
+    q.make_fresh();
+    qp.settings.max_iter = q.max_iter;
     qp.init(q.h, q.g, q.a, q.b, q.c, q.l, q.u);
     qp.solve();
   }
@@ -474,6 +503,7 @@ int TaskOrientedQp::n_var() const { return impl_->n_var; }
 int TaskOrientedQp::n_eq() const { return impl_->n_eq; }
 int TaskOrientedQp::n_in() const { return impl_->n_in; }
 int TaskOrientedQp::retries() const { return impl_->retries; }
+int TaskOrientedQp::joint_relaxations() const { return impl_->joint_relaxations; }
 double TaskOrientedQp::cost_scale() const { return impl_->cost_scale; }
 
 }  // namespace wbc

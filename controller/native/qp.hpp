@@ -5,7 +5,8 @@
 // F_c(ρ) = E ρ + f₀ (eq. 13) are substituted through the snapshot's QP terms:
 //     minimise ½ Σ_i (ρ_i − ẍ_i*)ᵀ H_i (ρ_i − ẍ_i*) + ½ h_{m+1} ‖W^½ S_f F_c(ρ)‖²          (eq. 9, 10)
 //     subject to G F_c^opt = 0 (eq. 14), C_c F_c(ρ) ≤ d_c (eq. 15), Γ_min ≤ Γ(ρ) ≤ Γ_max, |ẍ_i^opt| ≤ ẍ_i^max,
-//                and this tick's bounds on the bounded rows (the capture-point limits).
+//                this tick's bounds on the bounded rows (the capture-point limits) and, optionally, the joint-limit
+//                rows q̈_min ≤ S q̈(ρ) ≤ q̈_max right below the torque rows (joint_limits.hpp).
 #pragma once
 
 #include <memory>
@@ -33,7 +34,7 @@ class TaskOrientedQp {
   TaskOrientedQp(const std::vector<Task>& tasks, const std::vector<PlaneContact>& contacts,
                  const Eigen::VectorXd& torque_lower, const Eigen::VectorXd& torque_upper,
                  const std::string& wrench_cost, const std::string& wrench_scale, double eps_abs, int max_iter,
-                 const std::vector<int>& bounded_rows);
+                 const std::vector<int>& bounded_rows, bool joint_rows = false);
   ~TaskOrientedQp();
   TaskOrientedQp(const TaskOrientedQp&) = delete;
   TaskOrientedQp& operator=(const TaskOrientedQp&) = delete;
@@ -45,12 +46,15 @@ class TaskOrientedQp {
 
   // Adopt snap ahead of the tick that uses it (qp.py's prepare: matrix update + one solve).
   void prepare(const SnapshotPtr& snap);
-  // This tick's vectors and a warm-started solve. row_lower/row_upper: bounds of the bounded rows, or empty.
+  // This tick's vectors and a warm-started solve. row_lower/row_upper: bounds of the bounded rows, or empty;
+  // qdd_lower/qdd_upper: q̈_min, q̈_max (k,) [rad/s²] of the joint rows, or empty (unbounded).
   const QpResult& solve(const SnapshotPtr& snap, const Eigen::Ref<const Eigen::VectorXd>& reference,
                         const Eigen::Ref<const Eigen::VectorXd>& drift, const Eigen::Ref<const Eigen::VectorXd>& h,
                         const Eigen::Ref<const Eigen::VectorXd>& contact_drift,
                         const Eigen::Ref<const Eigen::VectorXd>& row_lower,
-                        const Eigen::Ref<const Eigen::VectorXd>& row_upper);
+                        const Eigen::Ref<const Eigen::VectorXd>& row_upper,
+                        const Eigen::Ref<const Eigen::VectorXd>& qdd_lower = Eigen::VectorXd(),
+                        const Eigen::Ref<const Eigen::VectorXd>& qdd_upper = Eigen::VectorXd());
   void renew();  // the next solve on a fresh solver, the last solution kept as its fallback (qp.py's renew)
   void reset();  // forget the warm start (a reset of the robot)
   const QpResult& result() const;  // of the last solve
@@ -60,6 +64,7 @@ class TaskOrientedQp {
   int n_eq() const;
   int n_in() const;
   int retries() const;        // solves retried on a fresh solver
+  int joint_relaxations() const;  // ticks solved with the joint-limit rows let go (contacts, torques first)
   double cost_scale() const;  // factor applied to every weight before solving (qp.COST_SCALE_MAX)
 
   struct Impl;

@@ -31,6 +31,7 @@ void compute_qp_terms(const DynamicsSnapshot& snap, const QpTermsSpec& spec, QpT
   epe.noalias() = out.e.transpose() * out.pe;
   out.epe = 0.5 * (epe + epe.transpose());  // exactly symmetric for H
   out.c_contact.noalias() = spec.cc * out.e;
+  out.wt.noalias() = snap.s_phi.rightCols(k) * out.t_rho;  // W T, W = S Φ Sᵀ
 }
 
 }  // namespace wbc

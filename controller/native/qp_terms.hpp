@@ -22,7 +22,8 @@ struct QpTermsSpec {
 QpTermsSpec qp_terms_spec(const std::vector<Task>& tasks, const std::vector<PlaneContact>& contacts,
                           const std::string& wrench_scale);
 
-// qp_terms.py: T = [T_i (amendable columns) | T_w], E = J̄_cᵀ Sᵀ T, P E, Eᵀ P E (exactly symmetric), C_c E.
+// qp_terms.py: T = [T_i (amendable columns) | T_w], E = J̄_cᵀ Sᵀ T, P E, Eᵀ P E (exactly symmetric), C_c E,
+// W T.
 void compute_qp_terms(const DynamicsSnapshot& snap, const QpTermsSpec& spec, QpTerms& out);
 
 }  // namespace wbc

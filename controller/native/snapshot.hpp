@@ -19,6 +19,7 @@ struct QpTerms {
   Eigen::MatrixXd pe;         // S_fᵀ S_f E (c × n_var)
   Eigen::MatrixXd epe;        // Eᵀ S_fᵀ S_f E (n_var × n_var), exactly symmetric
   Eigen::MatrixXd c_contact;  // C_c E (11N × n_var)
+  Eigen::MatrixXd wt;         // W T (k × n_var), W = S Φ Sᵀ: S q̈(ρ) = W T ρ + … (joint-limit rows)
 };
 
 struct DynamicsSnapshot {
@@ -30,6 +31,7 @@ struct DynamicsSnapshot {
   Eigen::MatrixXd jbar_c_t_s;     // J̄_cᵀ Sᵀ (c × k): Γ → contact wrench (eq. 8)
   Eigen::MatrixXd j_phi;          // J_i Φ stacked (Σd × n)
   Eigen::MatrixXd j_jbar_c;       // J_i J̄_c stacked (Σd × c)
+  Eigen::MatrixXd s_phi;          // S Φ (k × n): Φ's actuated rows (controller/wbc/joint_limits.py)
   Eigen::MatrixXd t_tasks;        // T = [T_1 … T_m] (k × Σd): Γ = T u + T_w F_c^opt
   Eigen::MatrixXd t_w;            // T_w = N_w D⁺ (k × c)
   Eigen::MatrixXd grasp;          // G of eq. 14 (6 × c)

@@ -66,6 +66,9 @@ struct Settings {
   int qp_max_iter = 200;
   double capture_gain = 0.0;     // [1/s] γ; 0: off
   double capture_margin = 0.005; // [m]
+  double joint_limit_kp = 0.0;     // [1/s²] k_p of the joint-limit rows (joint_limits.py); 0: off
+  double joint_limit_kv = 20.0;    // [1/s]
+  double joint_limit_margin = 0.02;  // [rad]
 };
 
 struct ControllerSpec {
@@ -73,6 +76,7 @@ struct ControllerSpec {
   std::vector<TaskSpec> tasks;  // in priority order
   std::vector<ContactSpec> contacts;
   Eigen::VectorXd torque_limit;  // (k,) [N·m] symmetric
+  Eigen::VectorXd joint_lower, joint_upper;  // (k,) [rad] the actuated joints' ranges (the joint-limit rows)
   std::vector<double> task_weights;  // h_i per task
   double contact_weight = 1.0;       // h_{m+1}
   Settings settings;

@@ -53,9 +53,19 @@ RtController::RtController(const pinocchio::Model& model, const ControllerSpec& 
     throw Error("torque limits need k = " + std::to_string(k) + " entries, got " + std::to_string(spec.torque_limit.size()));
   capture_rows_ = capture_rows_of(stack_, settings_.capture_gain);
   torque_limit_ = spec.torque_limit;
+  has_joint_limits_ = settings_.joint_limit_kp > 0.0;
+  if (has_joint_limits_) {  // the actuated joints' ranges (the spec's: the model built from arrays has none)
+    if (spec.joint_lower.size() != k || spec.joint_upper.size() != k)
+      throw Error("joint limits need k = " + std::to_string(k) + " lower and upper entries, got " +
+                  std::to_string(spec.joint_lower.size()) + " and " + std::to_string(spec.joint_upper.size()));
+    joint_limits_ = JointLimits(spec.joint_lower, spec.joint_upper, settings_.joint_limit_kp,
+                                settings_.joint_limit_kv, settings_.joint_limit_margin);
+    qdd_lower_.setZero(k);
+    qdd_upper_.setZero(k);
+  }
   qp_ = std::make_unique<TaskOrientedQp>(stack_.tasks(), contacts_, -torque_limit_, torque_limit_, settings_.wrench_cost,
                                          settings_.wrench_scale, settings_.qp_eps_abs, settings_.qp_max_iter,
-                                         capture_rows_);
+                                         capture_rows_, has_joint_limits_);
   qp_->set_weights(spec.task_weights, spec.contact_weight);
   stacked_rows(contacts_, cc_, dc_);
   last_torque_.setZero(k);
@@ -183,7 +193,9 @@ StepInfo RtController::step(const ConstRef& q, const ConstRef& v, const ConstRef
     drift_ = stack_.drift();
     drift_.noalias() -= snap->j_phi * h;
     drift_.noalias() -= snap->j_jbar_c * contact_drift_;
-    // 3. the task-oriented QP, with this tick's capture-point bounds on the CoM's x and y
+    // 3. the task-oriented QP, with this tick's capture-point bounds on the CoM's x and y and joint-limit rows
+    if (has_joint_limits_) joint_limits_.acceleration_bounds(q.tail(qdd_lower_.size()), v.tail(qdd_lower_.size()),
+                                                             qdd_lower_, qdd_upper_);
     const QpResult* result;
     if (!capture_rows_.empty()) {
       if (!has_capture_) {  // never held: the support as the robot stands at this tick
@@ -191,9 +203,11 @@ StepInfo RtController::step(const ConstRef& q, const ConstRef& v, const ConstRef
         has_capture_ = true;
       }
       capture_.bounds(kin_.com(), kin_.com_velocity(), capture_lower_, capture_upper_);
-      result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, capture_lower_, capture_upper_);
+      result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, capture_lower_, capture_upper_,
+                           qdd_lower_, qdd_upper_);
     } else {
-      result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, no_bounds_, no_bounds_);
+      result = &qp_->solve(snap, stack_.reference(), drift_, h, contact_drift_, no_bounds_, no_bounds_, qdd_lower_,
+                           qdd_upper_);
     }
     const QpResult& r = *result;
     // 4. Γ (eq. 12) clamped, the predicted wrench (eq. 13)

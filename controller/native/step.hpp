@@ -11,6 +11,7 @@
 
 #include "baselines.hpp"
 #include "capture.hpp"
+#include "joint_limits.hpp"
 #include "outputs.hpp"
 #include "qp.hpp"
 #include "spec.hpp"
@@ -71,6 +72,9 @@ class RtController {
   Eigen::VectorXd amendment_;               // ẍ^opt − ẍ* (Σd,) scratch
   Eigen::VectorXd no_bounds_;               // empty: no bounded rows this tick
   Eigen::Vector2d capture_lower_, capture_upper_;  // this tick's bounds on c̈ (x, y) [m/s²]
+  bool has_joint_limits_ = false;           // the QP has the joint-limit rows (settings.joint_limit_kp > 0)
+  JointLimits joint_limits_;
+  Eigen::VectorXd qdd_lower_, qdd_upper_;   // this tick's q̈_min, q̈_max (k,) [rad/s²], or empty
 
   std::unique_ptr<JointSpaceTerms> terms_;  // the baselines' terms (null: this task set has none)
   std::unique_ptr<WeightedQp> weighted_;

@@ -141,6 +141,13 @@ class Sim:
         mujoco.mj_comPos(self._model, self._com_data)
         return self._com_data.subtree_com[self._root_body].copy()
 
+    def active_joint_limits(self) -> list[str]:
+        """Names of the joints whose MuJoCo limit constraint acts after the last step (sorted): forces the
+        controller, which does not model joint limits, does not plan for."""
+        data, limit = self._data, mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT
+        ids = {int(data.efc_id[i]) for i in range(data.nefc) if data.efc_type[i] == limit}
+        return sorted(mujoco.mj_id2name(self._model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ids)
+
     def normal_forces(self, frames: Sequence[str]) -> np.ndarray:
         """The normal force f_z [N] (one per frame,) of :meth:`stacked_wrenches` — the robot on the
         environment along the site's z axis, so a pressing contact has f_z < 0 — in a few numpy calls.

@@ -174,6 +174,7 @@ def make_summary(
             "failures": int(np.sum(arrays["qp_ok"] == 0)),
             "iterations_p50": float(np.median(arrays["qp_iter"])) if t.size else float("nan"),
             "iterations_max": int(np.max(arrays["qp_iter"])) if t.size else 0,
+            "joint_limit_relaxations": asm.controller.joint_relaxations,
         },
         "timing_ms": summary.timing_figures(arrays),
     }

@@ -114,10 +114,17 @@ def assemble(
         for c in spec.contacts
     )
     ctl = spec.controller
-    try:  # the controller's bounds, tightened by the back-off; the run is checked against the paper's
-        held = tuple(c.backed_off(ctl.cop_backoff, ctl.fz_backoff) for c in contacts)
-    except ContactError as exc:
-        raise ConfigError(spec.source, "controller.cop_backoff", str(exc)) from exc
+    held_list = []
+    for c, cs in zip(contacts, spec.contacts, strict=True):
+        # the controller's bounds, tightened by the back-off; the run is checked against the scenario's
+        own = cs.cop_backoff is not None
+        backoff = ctl.cop_backoff if cs.cop_backoff is None else cs.cop_backoff
+        try:
+            held_list.append(c.backed_off(backoff, ctl.fz_backoff))
+        except ContactError as exc:
+            key = f"contacts.{cs.name}.cop_backoff" if own else "controller.cop_backoff"
+            raise ConfigError(spec.source, key, str(exc)) from exc
+    held = tuple(held_list)
     limit = robot.torque_limits.copy()
     for joint, value in spec.torque_limits.items():
         limit[robot.joint_names.index(joint)] = value
@@ -130,6 +137,9 @@ def assemble(
         qp_max_iter=ctl.qp_max_iter,
         capture_gain=ctl.capture_gain,
         capture_margin=ctl.capture_margin,
+        joint_limit_kp=ctl.joint_limit_kp,
+        joint_limit_kv=ctl.joint_limit_kv,
+        joint_limit_margin=ctl.joint_limit_margin,
         backend=backend or ctl.backend,
     )
     ordered = sorted(tasks, key=lambda t: t.priority)  # the controller's order

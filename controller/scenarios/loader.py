@@ -7,6 +7,7 @@ Every problem is reported as one :class:`~controller.errors.ConfigError` naming 
 from __future__ import annotations
 
 import fnmatch
+import math
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import fields
 from pathlib import Path
@@ -19,6 +20,7 @@ from controller.scenarios.spec import (
     AXIS_NAMES,
     FRAMELESS_KINDS,
     MOTION_SHAPES,
+    ORIENTATION_KINDS,
     POSITION_KINDS,
     SCENES,
     TASK_KINDS,
@@ -125,6 +127,15 @@ def _workspace(table: _Table, kind: str) -> tuple[tuple[float, ...], tuple[float
     return lo, hi
 
 
+def _orientation_reach(table: _Table, kind: str) -> float | None:
+    if "orientation_reach" in table.data and kind not in ORIENTATION_KINDS:
+        raise table.error(
+            "orientation_reach",
+            f"only these task kinds take an orientation_reach: {', '.join(ORIENTATION_KINDS)}",
+        )
+    return table.optional_number("orientation_reach", gt=0.0, le=math.pi)
+
+
 def _task(table: _Table, control: ControllerSpec, frames: Collection[str] | None) -> TaskSpec:
     table.only(_keys(TaskSpec))
     name = table.name("name")
@@ -145,6 +156,7 @@ def _task(table: _Table, control: ControllerSpec, frames: Collection[str] | None
         amend=table.boolean("amend", True),
         accel_limit=table.optional_number("accel_limit", gt=0.0),
         workspace=_workspace(table, kind),
+        orientation_reach=_orientation_reach(table, kind),
     )
 
 
@@ -179,6 +191,7 @@ def _contact(table: _Table, frames: Collection[str] | None) -> ContactSpec:
         fz_max=table.number("fz_max", -30.0, lt=0.0),
         cop_x=table.interval("cop_x"),
         cop_y=table.interval("cop_y"),
+        cop_backoff=table.optional_number("cop_backoff", ge=0.0),
     )
 
 
@@ -246,6 +259,9 @@ def _controller(table: _Table) -> ControllerSpec:
         backend=table.string("backend", d.backend, BACKENDS),
         capture_gain=table.number("capture_gain", d.capture_gain, ge=0.0),
         capture_margin=table.number("capture_margin", d.capture_margin, ge=0.0),
+        joint_limit_kp=table.number("joint_limit_kp", d.joint_limit_kp, ge=0.0),
+        joint_limit_kv=table.number("joint_limit_kv", d.joint_limit_kv, ge=0.0),
+        joint_limit_margin=table.number("joint_limit_margin", d.joint_limit_margin, ge=0.0),
         cop_backoff=table.number("cop_backoff", d.cop_backoff, ge=0.0),
         fz_backoff=table.number("fz_backoff", d.fz_backoff, ge=0.0),
     )

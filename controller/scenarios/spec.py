@@ -30,6 +30,8 @@ AXIS_NAMES: Mapping[str, tuple[str, ...]] = MappingProxyType(
 FRAMELESS_KINDS = ("com", "posture")
 #: Kinds with world-frame position rows x, y, z, to which a ``workspace`` box applies.
 POSITION_KINDS = ("com", "position", "pose", "com_orientation")
+#: Kinds with a world-frame orientation part, to which an ``orientation_reach`` applies.
+ORIENTATION_KINDS = ("orientation", "pose", "com_orientation")
 SCENES = ("floor", "wall")
 MOTION_SHAPES = ("updown", "ramp")
 WEIGHT_MIN, WEIGHT_MAX = 1e-3, 1e12  # allowed diagonal values h of H_i = h·I
@@ -51,6 +53,7 @@ class TaskSpec:
     amend: bool = True  # True: ẍ_i^opt is a QP variable; False: ẍ_i* enters as a fixed term
     accel_limit: float | None = None  # |ẍ_i^opt| bound per row [m/s², rad/s²]
     workspace: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # world box (lo, hi) [m]
+    orientation_reach: float | None = None  # [rad] orientation targets within this of the held one
 
     @property
     def dim(self) -> int:
@@ -73,6 +76,7 @@ class ContactSpec:
     fz_max: float  # ε [N], < 0: the normal force the robot applies satisfies f_z ≤ ε
     cop_x: tuple[float, float]  # [x_p^min, x_p^max] [m] in the contact frame
     cop_y: tuple[float, float]  # [y_p^min, y_p^max] [m] in the contact frame
+    cop_backoff: float | None = None  # [m] this contact's back-off (None: the controller's cop_backoff)
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,9 @@ class ControllerSpec:
     backend: str = "native"  # one of wbc.native.BACKENDS: the native core (C++) or the Python reference
     capture_gain: float = 0.0  # [1/s] capture-point limits on the CoM task (capture.py); 0: off
     capture_margin: float = 0.005  # [m] capture point kept this far inside the feet's CoP box
+    joint_limit_kp: float = 100.0  # [1/s²] joint-limit rows on q̈ (joint_limits.py); 0: off
+    joint_limit_kv: float = 20.0  # [1/s] their damping
+    joint_limit_margin: float = 0.02  # [rad] they stop each joint this far inside its range
     cop_backoff: float = 0.0  # [m] the controller keeps every CoP this far inside its bounds
     fz_backoff: float = 0.0  # [N] ... and every contact pressing this much harder than its ε
 

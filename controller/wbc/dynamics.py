@@ -54,6 +54,7 @@ class DynamicsSnapshot:
         jbar_c_t_s: J̄_cᵀ Sᵀ (c × k): maps Γ to the contact wrench (eq. 8).
         j_phi: J_i Φ stacked (Σd × n).
         j_jbar_c: J_i J̄_c stacked (Σd × c).
+        s_phi: S Φ (k × n): the actuated rows of Φ; W = S Φ Sᵀ is its right k columns (joint_limits.py).
         t_tasks: T_i stacked by columns (k × Σd): Γ = t_tasks u + t_w F_c^opt.
         t_w: T_w = N_w D⁺ (k × c).
         grasp: G of eq. 14 (6 × c), at the contact placements of q.
@@ -76,6 +77,7 @@ class DynamicsSnapshot:
     jbar_c_t_s: Array
     j_phi: Array
     j_jbar_c: Array
+    s_phi: Array
     t_tasks: Array
     t_w: Array
     grasp: Array
@@ -190,6 +192,7 @@ def compute_snapshot(
         jbar_c_t_s=jbar_c_t_s.copy(),
         j_phi=j_phi,
         j_jbar_c=j_all @ jbar_c,
+        s_phi=phi[6:].copy(),
         t_tasks=t_tasks,
         t_w=t_w,
         grasp=grasp,

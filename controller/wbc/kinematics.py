@@ -98,6 +98,15 @@ class Kinematics:
         self._update_jacobians(q)
         return a
 
+    def update_kinematics(self, q: Array) -> None:
+        """Frame placements, joint Jacobians, the CoM and its Jacobian at q, without the dynamics (the
+        commanded targets' reach check, ``reach.py``)."""
+        self.q = q
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pin.jacobianCenterOfMass(model, data, q, False)
+
     def _update_jacobians(self, q: Array) -> None:
         """Joint Jacobians, frame placements and the CoM Jacobian at q (after a dynamics recursion at q)."""
         model, data = self.model, self.data

@@ -154,6 +154,10 @@ def robot(model: pin.Model) -> Any:
     return load().Robot(model_spec(model))
 
 
+#: The matrix fields of a ``DynamicsSnapshot`` that the native snapshot carries under the same names.
+SNAPSHOT_MATRICES: tuple[str, ...] = (
+    "jbar_c_t", "lambda_c", "jbar_c_t_s", "j_phi", "j_jbar_c", "s_phi", "t_tasks", "t_w", "grasp",
+)  # fmt: skip
 #: Backends of the controller: the native core (C++) or the Python reference.
 BACKENDS: tuple[str, ...] = ("native", "python")
 #: proxsuite's QPSolverOutput names in the order of its C++ enum (the native step reports the index).
@@ -179,6 +183,9 @@ def settings_spec(settings: Any) -> Any:
         "qp_max_iter",
         "capture_gain",
         "capture_margin",
+        "joint_limit_kp",
+        "joint_limit_kv",
+        "joint_limit_margin",
     ):
         setattr(out, name, getattr(settings, name))
     return out
@@ -207,6 +214,8 @@ class NativeBackend:
         spec.tasks = [task_spec(t) for t in tasks]
         spec.contacts = [contact_spec(c) for c in contacts]
         spec.torque_limit = np.asarray(torque_limit, dtype=float)
+        spec.joint_lower = model.lowerPositionLimit[7:].copy()  # the actuated joints' ranges [rad]
+        spec.joint_upper = model.upperPositionLimit[7:].copy()
         spec.task_weights = [float(h) for h in task_weights]
         spec.contact_weight = float(contact_weight)
         spec.settings = settings_spec(settings)
@@ -256,7 +265,7 @@ class NativeBackend:
         copy = load().DynamicsSnapshot()
         copy.tick = int(snap.tick)
         copy.q = np.asarray(snap.q, dtype=float)
-        for name in ("jbar_c_t", "lambda_c", "jbar_c_t_s", "j_phi", "j_jbar_c", "t_tasks", "t_w", "grasp"):
+        for name in SNAPSHOT_MATRICES:
             setattr(copy, name, np.asarray(getattr(snap, name), dtype=float))
         copy.lambdas = [np.asarray(m, dtype=float) for m in snap.lambdas]
         copy.task_full_rank = [bool(f) for f in snap.task_full_rank]
@@ -305,10 +314,7 @@ class NativeBackend:
 #: How each matrix field of a ``DynamicsSnapshot`` reads from a native handle.
 _LAZY_FIELDS: dict[str, Callable[[Any], Any]] = {
     "q": lambda h: np.asarray(h.q),
-    **{
-        name: operator.attrgetter(name)
-        for name in ("jbar_c_t", "lambda_c", "jbar_c_t_s", "j_phi", "j_jbar_c", "t_tasks", "t_w", "grasp")
-    },
+    **{name: operator.attrgetter(name) for name in SNAPSHOT_MATRICES},
     "lambdas": lambda h: tuple(h.lambdas),
     "task_full_rank": lambda h: tuple(bool(f) for f in h.task_full_rank),
     "w_rank": lambda h: int(h.w_rank),
@@ -342,7 +348,7 @@ class NativeSnapshot(DynamicsSnapshot):
         terms = self.__dict__.get("_qp_terms")
         if terms is None:
             h = self.__dict__["native"]
-            terms = (h.t_rho, h.e, h.pe, h.epe, h.c_contact)
+            terms = (h.t_rho, h.e, h.pe, h.epe, h.c_contact, h.wt)
             object.__setattr__(self, "_qp_terms", terms)
         return terms
 

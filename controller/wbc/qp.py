@@ -10,6 +10,7 @@ Decision variables ρ = [ẍ_1^opt … ẍ_m^opt (amendable tasks), F_c^opt (c)]
     subject to G F_c^opt = 0                                                             (eq. 14)
                C_c F_c(ρ) ≤ d_c                 (contact rows, eq. 15)
                Γ_min ≤ Γ(ρ) ≤ Γ_max,  |ẍ_i^opt| ≤ ẍ_i^max   (torque and task-acceleration limits)
+               q̈_min ≤ S q̈(ρ) ≤ q̈_max                     (optional joint-limit rows, joint_limits.py)
 
 ``wrench_cost="resulting"`` puts χ_{m+1} on the resulting wrench S_f F_c(ρ) (the stated intent: most
 stable CoP, least slipping); ``"literal"`` puts it on S_f F_c^opt as eq. 10 is printed. W = I is the
@@ -107,6 +108,7 @@ class TaskOrientedQp:
         eps_abs: float = 1e-6,
         max_iter: int = 200,
         bounded_rows: Sequence[int] = (),
+        joint_rows: bool = False,
     ) -> None:
         """Args:
         tasks: tasks in priority order.
@@ -118,6 +120,8 @@ class TaskOrientedQp:
         max_iter: proxsuite's iteration cap.
         bounded_rows: stacked task rows (amendable ones) whose ẍ^opt gets bounds that change every tick
             (``row_lower``/``row_upper`` of :meth:`solve`; the capture-point limits of ``capture.py``).
+        joint_rows: add the rows q̈_min ≤ S q̈(ρ) ≤ q̈_max on the k actuated joints (``qdd_lower``/
+            ``qdd_upper`` of :meth:`solve`; ``joint_limits.py``), right below the torque rows.
         """
         if wrench_cost not in WRENCH_COSTS:
             raise ValueError(f"unknown wrench_cost {wrench_cost!r}; allowed: {', '.join(WRENCH_COSTS)}")
@@ -161,7 +165,8 @@ class TaskOrientedQp:
         self._limit_rows = np.asarray(limit_rows, dtype=np.intp)
         self._limit_vals = np.asarray(limit_vals, dtype=float)
         self.n_eq = 6 if self.n_c > 0 else 0
-        self.n_in = self._cc.shape[0] + k + self._limit_rows.size + self._bounded.size
+        self.n_joint = k if joint_rows else 0  # joint-limit rows, after the torque rows
+        self.n_in = self._cc.shape[0] + k + self.n_joint + self._limit_rows.size + self._bounded.size
         self._qp = proxsuite.proxqp.dense.QP(self.n_var, self.n_eq, self.n_in)
         self._qp.settings.eps_abs = eps_abs
         self._qp.settings.eps_rel = 0.0
@@ -174,6 +179,9 @@ class TaskOrientedQp:
         self._renewed = False  # the next solve runs on a solver renew() made fresh
         #: Solves retried with a fresh preconditioner (see :meth:`solve`).
         self.retries = 0
+        #: Ticks solved with the joint-limit rows let go because they could not be met with the contacts and
+        #: torque limits (see :meth:`solve`).
+        self.joint_relaxations = 0
         #: Factor applied to every weight before solving (see COST_SCALE_MAX).
         self.cost_scale = 1.0
         self._snapshot: DynamicsSnapshot | None = None
@@ -187,7 +195,7 @@ class TaskOrientedQp:
         self._l = np.full(self.n_in, -_INF)
         self._u = np.full(self.n_in, _INF)
         if self._limit_rows.size:
-            n0 = self._cc.shape[0] + k
+            n0 = self._cc.shape[0] + k + self.n_joint
             self._u[n0 : n0 + self._limit_rows.size] = self._limit_vals
             self._l[n0 : n0 + self._limit_rows.size] = -self._limit_vals
         self._g_wrench: Array | None = None
@@ -197,10 +205,11 @@ class TaskOrientedQp:
         self._e = np.zeros((self.n_c, self.n_var))
         self._h = np.eye(self.n_var)
         self._c = np.zeros((self.n_in, self.n_var))
-        # rows of C below the contact and torque rows select single variables and never change: the
+        self._wt = np.zeros((self.n_joint, self.n_var))
+        # rows of C below the contact, torque and joint rows select single variables and never change: the
         # constant acceleration limits, then the per-tick bounded rows (only their l, u change)
         selected = np.concatenate([self._limit_rows, self._bounded])
-        self._c[self._cc.shape[0] + k + np.arange(selected.size), selected] = 1.0
+        self._c[self._cc.shape[0] + k + self.n_joint + np.arange(selected.size), selected] = 1.0
         self._a = np.zeros((self.n_eq, self.n_var))
         self._hw = np.zeros((self._amend.size, self._amend.size))
         self._h_weights = np.eye(self.n_var)
@@ -275,7 +284,10 @@ class TaskOrientedQp:
         c = self._c
         c[:n_cc] = terms.c_contact
         k = self._t_rho.shape[0]
-        c[n_cc : n_cc + k] = self._t_rho  # the rows below are constant (set in __init__)
+        c[n_cc : n_cc + k] = self._t_rho
+        if self.n_joint:
+            self._wt = terms.wt  # W T (k × n_var): S q̈(ρ) = W T ρ + q̈₀
+            c[n_cc + k : n_cc + 2 * k] = self._wt  # the rows below are constant (set in __init__)
         self._snapshot = snap
 
     def prepare(self, snap: DynamicsSnapshot) -> None:
@@ -310,6 +322,8 @@ class TaskOrientedQp:
         contact_drift: Array,
         row_lower: Array | None = None,
         row_upper: Array | None = None,
+        qdd_lower: Array | None = None,
+        qdd_upper: Array | None = None,
     ) -> QpResult:
         """Assemble the vectors of this tick and solve, warm-started.
 
@@ -320,6 +334,7 @@ class TaskOrientedQp:
             h: b + g (n,) (fresh this tick).
             contact_drift: J̇_c q̇ (c,) (fresh this tick).
             row_lower, row_upper: this tick's bounds on the ``bounded_rows`` (None: unbounded).
+            qdd_lower, qdd_upper: this tick's q̈_min, q̈_max (k,) [rad/s²] of the joint rows (None: unbounded).
         """
         new_matrices = snap is not self._snapshot or self._weights_changed
         if new_matrices:
@@ -340,6 +355,11 @@ class TaskOrientedQp:
         upper[:n_cc] = self._dc - self._cc @ f0
         upper[n_cc : n_cc + k] = self.tau_hi - gamma0
         lower[n_cc : n_cc + k] = self.tau_lo - gamma0
+        if self.n_joint:  # S q̈(ρ) = W T ρ + q̈₀, q̈₀ = W γ₀ − S Φ h − S J̄_c J̇_c q̇
+            s_phi = snap.s_phi
+            qdd0 = s_phi[:, -k:] @ gamma0 - s_phi @ h - snap.jbar_c_t_s.T @ contact_drift
+            upper[n_cc + k : n_cc + 2 * k] = _INF if qdd_upper is None else qdd_upper - qdd0
+            lower[n_cc + k : n_cc + 2 * k] = -_INF if qdd_lower is None else qdd_lower - qdd0
         if self._bounded.size:
             lower[self.n_in - self._bounded.size :] = -_INF if row_lower is None else row_lower
             upper[self.n_in - self._bounded.size :] = _INF if row_upper is None else row_upper
@@ -361,6 +381,19 @@ class TaskOrientedQp:
             # iterations where 200 failed.
             self.retries += 1
             qp = self._qp = _fresh_like(qp, self.n_var, self.n_eq, self.n_in)
+            qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
+            qp.solve()
+            info = qp.results.info
+        if info.status not in _SOLVED and self.n_joint:
+            # The joint-limit rows demand a deceleration the torque limits and the contacts cannot give (a
+            # joint driven fast into its margin). The contacts and torques are physics, the joint rows a
+            # safeguard: let the joint rows go for this tick, on a fresh solver as above — MuJoCo's own limit
+            # then stops the joint, as without the rows (measured with wbc-studio soak).
+            self.joint_relaxations += 1
+            rows = slice(n_cc + k, n_cc + k + self.n_joint)
+            lower[rows], upper[rows] = -_INF, _INF
+            qp = self._qp = _fresh_like(qp, self.n_var, self.n_eq, self.n_in)
+            qp.settings.max_iter = self.max_iter
             qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
             qp.solve()
             info = qp.results.info

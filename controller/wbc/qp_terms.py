@@ -7,6 +7,7 @@ affine maps (eq. 12, 13 through the snapshot):
     E   = J̄_cᵀ Sᵀ T                              F_c(ρ) = E ρ + f₀               (c × n_var)
     P E = S_fᵀ S_f E,   Eᵀ P E                   the contact cost ½ h_{m+1} ‖S_f F_c(ρ)‖²
     C_c E                                         the contact rows of eq. 15 in ρ
+    W T                                           S q̈(ρ) = W T ρ + … (the joint-limit rows, joint_limits.py)
 
 about ten small matrix products (~60 µs of CPython here). They depend on the snapshot and the
 task/contact structure only, so the non-RT side computes them with the snapshot
@@ -34,6 +35,7 @@ class QpTerms(NamedTuple):
         pe: S_fᵀ S_f E (c × n_var).
         epe: Eᵀ S_fᵀ S_f E (n_var × n_var), exactly symmetric.
         c_contact: C_c E (rows of eq. 15 × n_var).
+        wt: W T (k × n_var), W = S Φ Sᵀ: the joint accelerations' part in ρ.
     """
 
     t_rho: Array
@@ -41,6 +43,7 @@ class QpTerms(NamedTuple):
     pe: Array
     epe: Array
     c_contact: Array
+    wt: Array
 
 
 def qp_terms(snap: DynamicsSnapshot, amend: NDArray[np.intp], cc: Array, pf: Array) -> QpTerms:
@@ -56,4 +59,6 @@ def qp_terms(snap: DynamicsSnapshot, amend: NDArray[np.intp], cc: Array, pf: Arr
     e = snap.jbar_c_t_s @ t_rho
     pe = pf @ e
     epe = e.T @ pe
-    return QpTerms(t_rho, e, pe, 0.5 * (epe + epe.T), cc @ e)  # Eᵀ P E exactly symmetric for H
+    k = t_rho.shape[0]
+    wt = snap.s_phi[:, -k:] @ t_rho if k else np.zeros((0, t_rho.shape[1]))
+    return QpTerms(t_rho, e, pe, 0.5 * (epe + epe.T), cc @ e, wt)  # Eᵀ P E exactly symmetric for H

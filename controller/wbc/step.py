@@ -7,6 +7,9 @@ No threads and no I/O here (the two-thread structure lives in ``loop.py``). One 
 3. the task-oriented QP (eq. 9–15), warm-started;
 4. Γ (eq. 12) clamped to the torque limits; predicted contact wrench (eq. 13).
 
+Not in the paper, both optional: capture-point limits on the CoM task (``capture.py``) and joint-limit rows on
+the joint accelerations (``joint_limits.py``).
+
 The non-RT side is :meth:`WholeBodyController.snapshot` (eq. 2–8, ``dynamics.py``).
 """
 
@@ -26,6 +29,7 @@ from controller.errors import WbcError
 from controller.wbc.capture import CaptureRegion, support_region
 from controller.wbc.contacts import PlaneContact, stacked_rows
 from controller.wbc.dynamics import DynamicsSnapshot, compute_snapshot
+from controller.wbc.joint_limits import JointLimits
 from controller.wbc.kinematics import Kinematics
 from controller.wbc.linalg import Decomposition
 from controller.wbc.native import BACKENDS, QP_STATUS_NAMES, NativeBackend
@@ -47,6 +51,9 @@ class ControllerSettings:
     qp_max_iter: int = 200
     capture_gain: float = 0.0  # [1/s] γ of the capture-point limits on the CoM task (capture.py); 0: off
     capture_margin: float = 0.005  # [m] the capture point keeps this far inside the feet's CoP box
+    joint_limit_kp: float = 0.0  # [1/s²] k_p of the joint-limit rows (joint_limits.py); 0: off
+    joint_limit_kv: float = 20.0  # [1/s] k_v of the joint-limit rows
+    joint_limit_margin: float = 0.02  # [rad] the rows stop each joint this far inside its range
     backend: str = "native"  # native.BACKENDS: the native core (C++) or this package (the reference)
 
 
@@ -118,6 +125,16 @@ class WholeBodyController:
         self.stack = TaskStack(self.tasks)
         self._capture_rows = self._capture_rows_of(self.settings.capture_gain)
         self._capture: CaptureRegion | None = None
+        s = self.settings
+        #: The joint-limit rows' ranges and damper (None: off), on the actuated joints (q[7:], v[6:]).
+        self.joint_limits = (
+            JointLimits(
+                model.lowerPositionLimit[7:].copy(), model.upperPositionLimit[7:].copy(),
+                s.joint_limit_kp, s.joint_limit_kv, s.joint_limit_margin,
+            )
+            if s.joint_limit_kp > 0.0
+            else None
+        )  # fmt: skip
         self.qp = TaskOrientedQp(
             self.tasks,
             self.contacts,
@@ -128,6 +145,7 @@ class WholeBodyController:
             eps_abs=self.settings.qp_eps_abs,
             max_iter=self.settings.qp_max_iter,
             bounded_rows=self._capture_rows,
+            joint_rows=self.joint_limits is not None,
         )
         self.qp.set_weights(task_weights, contact_weight)
         self._cc, self._dc = stacked_rows(self.contacts)
@@ -159,6 +177,14 @@ class WholeBodyController:
                 if len(selected) == 2:
                     return tuple(selected)
         raise WbcError("capture_gain > 0 needs an amendable CoM task controlling x and y")
+
+    @property
+    def joint_relaxations(self) -> int:
+        """Ticks solved with the joint-limit rows let go (``TaskOrientedQp.solve``): they could not be met
+        together with the contacts and the torque limits."""
+        if self.native is not None:
+            return int(self.native.core.qp_joint_relaxations)
+        return self.qp.joint_relaxations
 
     # ---- configuration (applied between ticks) ----------------------------------------------------
     def set_weights(self, task_weights: Sequence[float], contact_weight: float) -> None:
@@ -304,7 +330,10 @@ class WholeBodyController:
             if self._capture is None:  # never held: the support as the robot stands at this tick
                 self._capture = self._support()
             lower, upper = self._capture.bounds(self.kin_rt.com(), self.kin_rt.com_velocity())
-        result = self.qp.solve(snap, reference, drift, h, a_c, lower, upper)
+        qdd_lower = qdd_upper = None
+        if self.joint_limits is not None:
+            qdd_lower, qdd_upper = self.joint_limits.acceleration_bounds(q[7:], v[6:])
+        result = self.qp.solve(snap, reference, drift, h, a_c, lower, upper, qdd_lower, qdd_upper)
         torque = np.minimum(result.torque, self.torque_limit)  # np.clip costs ~3× more here
         np.maximum(torque, self._neg_limit, out=torque)
         if not math.isfinite(float(torque.sum())):  # a sum is finite iff every entry is

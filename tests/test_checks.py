@@ -19,11 +19,11 @@ MISSING = {
     "floor-com-y": "trunk_ori's mean error above 3× scenario #1's (2.6–3.0e-6 against 3 × 2.9e-7 rad)",
     "floor-com-y-then-hand-z": "trunk_ori's mean error above 3× scenario #1's",
     "floor-hand-x-double-fast": "rhand_pos's mean error 0.10 mm against 3 × 0.010 mm",
-    "wall-com-x-double": "falls at 2.62 s: the right foot lifts (±50 mm in 2 s)",
-    "wall-com-x-fast": "falls at 2.29 s: the right foot lifts (±25 mm in 1 s)",
+    "wall-com-x-double": "falls at 2.66 s: the right foot lifts (±50 mm in 2 s)",
+    "wall-com-x-fast": "falls at 2.26 s: the palm lets go (±25 mm in 1 s)",
     "wall-com-y": "trunk_ori's mean error above 3× scenario #1's; the contact arm 0.19 rad off its posture",
     "wall-com-y-then-hand-z": "trunk_ori's mean error above 3× scenario #1's; the contact arm 0.19 rad off",
-    "wall-com-z": "falls at 2.43 s: the left foot lifts (CoM ±25 mm along z)",
+    "wall-com-z": "stands; trunk, torso and right-hand orientation errors above 3× scenario #1's",
 }
 NAMES = [p.stem for p in check_paths()]
 

@@ -35,9 +35,9 @@ from controller.scenarios.spec import WeightSet
 from controller.wbc.reach import ReachCheck
 from controller.wbc.tasks import Task
 
-#: How far inside the joint-limit rows' margin an accepted target keeps every joint [rad]. Measured with
-#: ``wbc-studio soak``: targets whose configuration put the left hip-yaw joint on the rows' margin held
-#: kinematically, but the robot's motion then pressed the joint against its rows until they could not be met.
+#: How far inside the joint-limit rows' margin an accepted target's configuration keeps every joint [rad]:
+#: room for the motion that gets there. With ``wbc-studio soak`` on scenario #1, 0.05 and 0.15 rad gave the
+#: same accepted and refused counts and the same falls on the three seeds tried (docs/contacts.md, hyp. 12).
 REACH_MARGIN_RAD = 0.05
 
 

@@ -12,6 +12,8 @@ Against independent references, never the check against itself:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -23,8 +25,22 @@ from controller.scenarios.assembly import Assembly, assemble, load_spec
 from controller.wbc.reach import CONTACT_TOL, POSITION_TOL_M
 
 
+@dataclass
+class Standing:
+    """Scenario #1 standing, its targets held, the gate of its commands and a Pinocchio data of our own."""
+
+    asm: Assembly
+    q0: np.ndarray
+    gate: TargetGate
+    model: pin.Model
+    data: pin.Data
+
+    def goal(self, task: str) -> tuple[np.ndarray, ...]:
+        return self.asm.targets.goal([t.name for t in self.asm.tasks].index(task))
+
+
 @pytest.fixture(scope="module")
-def standing() -> tuple[Assembly, np.ndarray]:
+def standing() -> Standing:
     spec, robot = load_spec("paper-1")
     asm = assemble(spec, robot, backend="python")
     sim = Sim(robot)
@@ -32,28 +48,20 @@ def standing() -> tuple[Assembly, np.ndarray]:
     state = sim.state()
     asm.targets.clear_motions()
     asm.targets.hold(asm.controller.hold_targets(state.q, state.v))
-    return asm, state.q
+    return Standing(asm, state.q, TargetGate(asm), robot.pin_model, robot.pin_model.createData())
 
 
-def _goals(asm: Assembly, gate: TargetGate, task: str, position: np.ndarray) -> list[tuple[np.ndarray, ...]]:
-    goals = []
-    for t in gate.check.tasks:
-        goal = asm.targets.goal([x.name for x in asm.tasks].index(t.name))
-        goals.append((position, *goal[1:]) if t.name == task else goal)
-    return goals
+def _goals(s: Standing, task: str, position: np.ndarray) -> list[tuple[np.ndarray, ...]]:
+    return [(position, *s.goal(t.name)[1:]) if t.name == task else s.goal(t.name) for t in s.gate.check.tasks]
 
 
-def test_an_accepted_target_is_reached_by_a_configuration_that_keeps_the_contacts(
-    standing: tuple[Assembly, np.ndarray],
-) -> None:
-    asm, q0 = standing
-    gate = TargetGate(asm)
-    model = asm.robot.pin_model
-    data = model.createData()
+def test_an_accepted_target_is_reached_by_a_configuration_that_keeps_the_contacts(standing: Standing) -> None:
+    asm, q0, gate, model, data = (
+        standing.asm, standing.q0, standing.gate, standing.model, standing.data
+    )  # fmt: skip
     hand = asm.tasks[[t.name for t in asm.tasks].index("rhand_pos")]
-    start = asm.targets.goal([t.name for t in asm.tasks].index("rhand_pos"))[0]
-    target = start + np.array([0.08, -0.05, 0.06])  # [m]
-    q, answer = gate.check.solve(q0, _goals(asm, gate, "rhand_pos", target))
+    target = standing.goal("rhand_pos")[0] + np.array([0.08, -0.05, 0.06])  # [m]
+    q, answer = gate.check.solve(q0, _goals(standing, "rhand_pos", target))
     assert answer is None
     pin.framesForwardKinematics(model, data, q0)
     before = {c.frame_id: data.oMf[c.frame_id].copy() for c in asm.contacts}
@@ -95,13 +103,8 @@ def _chain_length(model: pin.Model, data: pin.Data, q: np.ndarray, a: int, b: in
     return length
 
 
-def test_a_hand_target_beyond_the_chain_from_the_fixed_sole_is_refused(
-    standing: tuple[Assembly, np.ndarray],
-) -> None:
-    asm, q0 = standing
-    gate = TargetGate(asm)
-    model = asm.robot.pin_model
-    data = model.createData()
+def test_a_hand_target_beyond_the_chain_from_the_fixed_sole_is_refused(standing: Standing) -> None:
+    q0, gate, model, data = standing.q0, standing.gate, standing.model, standing.data
     sole = model.getFrameId("lsole")
     hand = model.getFrameId("rhand")
     reach = _chain_length(model, data, q0, sole, hand)
@@ -112,12 +115,9 @@ def test_a_hand_target_beyond_the_chain_from_the_fixed_sole_is_refused(
     assert reason is not None and "task rhand_pos would stay" in reason
 
 
-def test_a_trunk_yaw_past_the_hip_yaw_ranges_is_refused_naming_the_joint(
-    standing: tuple[Assembly, np.ndarray],
-) -> None:
-    asm, q0 = standing
-    gate = TargetGate(asm)
-    held = asm.targets.goal([t.name for t in asm.tasks].index("trunk_ori"))[0]
+def test_a_trunk_yaw_past_the_hip_yaw_ranges_is_refused_naming_the_joint(standing: Standing) -> None:
+    q0, gate = standing.q0, standing.gate
+    held = standing.goal("trunk_ori")[0]
     turned = pin.exp3(np.array([0.0, 0.0, 1.0])) @ held  # 1 rad about the world z
     quat = pin.Quaternion(turned)
     wxyz = (quat.w, quat.x, quat.y, quat.z)

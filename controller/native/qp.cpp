@@ -207,6 +207,15 @@ struct TaskOrientedQp::Impl {
     qp.results.cleanup(qp.settings);
     qp.work.cleanup(false);
   }
+
+  // This tick's problem on a fresh solver: cold, at the full iteration cap, its preconditioner computed for
+  // this very problem (qp.py's _solve_fresh).
+  void solve_fresh() {
+    make_fresh();
+    qp.settings.max_iter = max_iter;
+    qp.init(h, g, a, b, c, l, u);
+    qp.solve();
+  }
 };
 
 TaskOrientedQp::TaskOrientedQp(const std::vector<Task>& tasks, const std::vector<PlaneContact>& contacts,
@@ -434,9 +443,7 @@ const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& r
     // bound) the stale one can stall the solver. Retry once on a fresh solver, cold, with a preconditioner
     // computed for this very problem (qp.py: 5 iterations where 200 failed).
     ++q.retries;
-    q.make_fresh();
-    qp.init(q.h, q.g, q.a, q.b, q.c, q.l, q.u);
-    qp.solve();
+    q.solve_fresh();
   }
   if (!solved(qp.results.info.status) && q.n_joint > 0) {
     // The joint-limit rows demand a deceleration the torque limits and the contacts cannot give: let them go
@@ -444,10 +451,7 @@ const QpResult& TaskOrientedQp::solve(const SnapshotPtr& snap, const ConstRef& r
     ++q.joint_relaxations;
     q.l.segment(q.n_cc + q.k, q.n_joint).setConstant(-kInf);
     q.u.segment(q.n_cc + q.k, q.n_joint).setConstant(kInf);
-    q.make_fresh();
-    qp.settings.max_iter = q.max_iter;
-    qp.init(q.h, q.g, q.a, q.b, q.c, q.l, q.u);
-    qp.solve();
+    q.solve_fresh();
   }
   const pq::QPSolverOutput status = qp.results.info.status;
   const bool ok = solved(status) && std::isfinite(qp.results.x.sum());

@@ -144,9 +144,10 @@ class Sim:
     def active_joint_limits(self) -> list[str]:
         """Names of the joints whose MuJoCo limit constraint acts after the last step (sorted): forces the
         controller, which does not model joint limits, does not plan for."""
-        data, limit = self._data, mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT
-        ids = {int(data.efc_id[i]) for i in range(data.nefc) if data.efc_type[i] == limit}
-        return sorted(mujoco.mj_id2name(self._model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ids)
+        data, n = self._data, self._data.nefc
+        limited = data.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT
+        return sorted(mujoco.mj_id2name(self._model, mujoco.mjtObj.mjOBJ_JOINT, int(j))
+                      for j in np.unique(data.efc_id[:n][limited]))  # fmt: skip
 
     def normal_forces(self, frames: Sequence[str]) -> np.ndarray:
         """The normal force f_z [N] (one per frame,) of :meth:`stacked_wrenches` — the robot on the

@@ -380,9 +380,7 @@ class TaskOrientedQp:
             # fresh solver, cold, with a preconditioner computed for this very problem — measured: 5
             # iterations where 200 failed.
             self.retries += 1
-            qp = self._qp = _fresh_like(qp, self.n_var, self.n_eq, self.n_in)
-            qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
-            qp.solve()
+            qp = self._solve_fresh(g, lower, upper)
             info = qp.results.info
         if info.status not in _SOLVED and self.n_joint:
             # The joint-limit rows demand a deceleration the torque limits and the contacts cannot give (a
@@ -392,10 +390,7 @@ class TaskOrientedQp:
             self.joint_relaxations += 1
             rows = slice(n_cc + k, n_cc + k + self.n_joint)
             lower[rows], upper[rows] = -_INF, _INF
-            qp = self._qp = _fresh_like(qp, self.n_var, self.n_eq, self.n_in)
-            qp.settings.max_iter = self.max_iter
-            qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
-            qp.solve()
+            qp = self._solve_fresh(g, lower, upper)
             info = qp.results.info
         status = info.status
         x = qp.results.x
@@ -413,6 +408,15 @@ class TaskOrientedQp:
         xdd_opt[self._amend] = rho[:n_a]
         name = _SOLVED_NAME if solved else status.name  # the enum's .name costs ~3 µs
         return QpResult(ok, name, int(info.iter_ext), rho, torque, wrench, xdd_opt)
+
+    def _solve_fresh(self, g: Array, lower: Array, upper: Array) -> proxsuite.proxqp.dense.QP:
+        """Solve this tick's problem on a fresh solver: cold, at the full iteration cap, with a
+        preconditioner computed for this very problem (it becomes the solver of the next ticks)."""
+        qp = self._qp = _fresh_like(self._qp, self.n_var, self.n_eq, self.n_in)
+        qp.settings.max_iter = self.max_iter
+        qp.init(self._h, g, self._a, self._b, self._c, lower, upper)
+        qp.solve()
+        return qp
 
     @property
     def problem(self) -> QpProblem:

@@ -110,12 +110,12 @@ class ReachCheck:
         # a joint already past its margin may stay where it is, but not go further
         lower, upper = np.minimum(self.lower, q[7:]), np.maximum(self.upper, q[7:])
         locked = np.zeros(model.nv, dtype=bool)
-        for _ in range(MAX_ITERATIONS):
-            kin.update_kinematics(q)
-            errors, jacobian, worst = self._rows(goals, anchors)
+        for iteration in range(MAX_ITERATIONS + 1):  # the kinematics are at q here
+            errors, j, worst = self._rows(goals, anchors)
             if worst is None:
                 return q, None
-            j = jacobian.copy()
+            if iteration == MAX_ITERATIONS:
+                break
             j[:, locked] = 0.0
             step = j.T @ np.linalg.solve(j @ j.T + DAMPING**2 * np.eye(j.shape[0]), errors)
             largest = float(np.abs(step).max())
@@ -126,10 +126,8 @@ class ReachCheck:
             locked[6:] = past | (locked[6:] & ((q[7:] <= lower) | (q[7:] >= upper)))
             candidate[7:] = np.clip(candidate[7:], lower, upper)
             q = candidate
-        kin.update_kinematics(q)
-        _, _, worst = self._rows(goals, anchors)
-        if worst is None:
-            return q, None
+            kin.update_kinematics(q)
+        assert worst is not None
         task, error, unit = worst
         at_limit = (q[7:] <= lower + 1e-9) | (q[7:] >= upper - 1e-9)
         joints = tuple(n for n, a in zip(self.joint_names, at_limit, strict=True) if a)
